@@ -1,0 +1,16 @@
+//! rlfc-core: the part of rlfc that runs on a microcontroller.
+//!
+//! `#![no_std]`, no allocation, no `unsafe`. Sizes are const generics; fallible operations return
+//! a small `Copy` error enum per module. Float math goes through `libm` so host and device compute
+//! the same bits.
+//!
+//! - [`tabular`]: finite MDPs, grid worlds, Q-tables (f32 and fixed point), Q-learning and SARSA,
+//!   the training loop with MATLAB's `rlTrainingOptions` semantics, and dynamic programming.
+#![cfg_attr(not(test), no_std)]
+#![forbid(unsafe_code)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+
+pub mod tabular;

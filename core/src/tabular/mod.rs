@@ -1,0 +1,1 @@
+//! Finite MDPs and tabular reinforcement learning (homework Tasks 1-12).

@@ -1,0 +1,10 @@
+//! rlfc on the PC: plants, training, evaluation, reports and export.
+//!
+//! The binary `rlfc` is a thin layer over this library: [`cli`] parses arguments and calls into
+//! the modules below.
+
+pub mod cli;
+pub mod env;
+pub mod io;
+pub mod plot;
+pub mod progress;

@@ -1,0 +1,371 @@
+//! Line charts as PNG or SVG: learning curves, mean +- std bands, several panels per figure.
+//!
+//! Text is drawn with an embedded DejaVu Sans, so pictures come out the same on a machine
+//! without any system fonts. Files are written atomically (rendered beside the target, renamed).
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use anyhow::{Context, bail};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FONT: &str = "sans-serif";
+
+/// Registers the embedded font under `sans-serif` (once per process).
+pub fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The embedded file is a valid TrueType font: registration cannot fail at run time
+        // unless the asset is corrupt, which the tests below would catch.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+/// One curve of a panel, optionally with a shaded band (e.g. mean +- std over seeds).
+#[derive(Clone, Debug, Default)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// The curve, `(x, y)`, in x order. Non-finite points are skipped.
+    pub points: Vec<(f64, f64)>,
+    /// Optional shaded band `(x, low, high)`, drawn under the curve in a light tint.
+    pub band: Vec<(f64, f64, f64)>,
+    /// Draw markers at the points instead of a line (for sparse data such as evaluations).
+    pub markers: bool,
+}
+
+impl Series {
+    /// A plain line from points.
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            ..Self::default()
+        }
+    }
+}
+
+/// One panel: axes, labels and its curves.
+#[derive(Clone, Debug, Default)]
+pub struct Panel {
+    /// Caption above the panel.
+    pub title: String,
+    /// Label of the horizontal axis.
+    pub x_label: String,
+    /// Label of the vertical axis.
+    pub y_label: String,
+    /// The curves, drawn in order with the palette below.
+    pub series: Vec<Series>,
+    /// Horizontal reference lines `(label, y)`, dashed (e.g. the optimal return).
+    pub hlines: Vec<(String, f64)>,
+}
+
+/// A figure of panels stacked vertically.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// The panels, top to bottom.
+    pub panels: Vec<Panel>,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height of each panel in pixels.
+    pub panel_height: u32,
+}
+
+impl Figure {
+    /// A figure of one panel, 900 x 500 pixels.
+    pub fn single(panel: Panel) -> Self {
+        Self {
+            panels: vec![panel],
+            width: 900,
+            panel_height: 500,
+        }
+    }
+
+    /// A figure of stacked panels, 900 pixels wide and 420 per panel.
+    pub fn stacked(panels: Vec<Panel>) -> Self {
+        Self {
+            panels,
+            width: 900,
+            panel_height: 420,
+        }
+    }
+
+    /// Renders the figure to `path`; the format follows the extension (`.png` or `.svg`).
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        register_fonts();
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or_default()
+            .to_ascii_lowercase();
+        let tmp = temp_sibling(path, &ext)?;
+        let size = (
+            self.width,
+            self.panel_height * self.panels.len().max(1) as u32,
+        );
+        match ext.as_str() {
+            "png" => {
+                let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+                self.draw(&root)?;
+                root.present().context("encoding PNG")?;
+            }
+            "svg" => {
+                let root = SVGBackend::new(&tmp, size).into_drawing_area();
+                self.draw(&root)?;
+                root.present().context("writing SVG")?;
+            }
+            _ => bail!(
+                "cannot draw {}: use a .png or .svg file name",
+                path.display()
+            ),
+        }
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE).map_err(plot_err)?;
+        let areas = root.split_evenly((self.panels.len().max(1), 1));
+        for (panel, area) in self.panels.iter().zip(areas.iter()) {
+            draw_panel(panel, area)?;
+        }
+        Ok(())
+    }
+}
+
+/// The colours of successive series.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+fn plot_err<E: std::error::Error + Send + Sync + 'static>(
+    e: DrawingAreaErrorKind<E>,
+) -> anyhow::Error {
+    anyhow::anyhow!("drawing failed: {e}")
+}
+
+fn temp_sibling(path: &Path, ext: &str) -> anyhow::Result<PathBuf> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("creating directory {}", dir.display()))?;
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("figure");
+    Ok(dir.join(format!(".{stem}.tmp-{}.{ext}", std::process::id())))
+}
+
+fn finite(points: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
+    points
+        .iter()
+        .copied()
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+}
+
+/// The x and y ranges covering every finite point, band and reference line, with a margin.
+fn bounds(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    let mut take = |x: f64, y: f64| {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    };
+    for s in &panel.series {
+        for (x, y) in finite(&s.points) {
+            take(x, y);
+        }
+        for &(x, lo, hi) in &s.band {
+            take(x, lo);
+            take(x, hi);
+        }
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    for (_, y) in &panel.hlines {
+        if y.is_finite() {
+            y0 = y0.min(*y);
+            y1 = y1.max(*y);
+        }
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    if y1 <= y0 {
+        (y0, y1) = (y0 - 0.5, y1 + 0.5);
+    }
+    let margin = 0.05 * (y1 - y0);
+    (x0..x1, (y0 - margin)..(y1 + margin))
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    panel: &Panel,
+    area: &DrawingArea<DB, Shift>,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (xr, yr) = bounds(panel);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FONT, 22))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xr.clone(), yr)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(plot_err)?;
+
+    for (i, s) in panel.series.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        if !s.band.is_empty() {
+            let upper = s
+                .band
+                .iter()
+                .filter(|b| b.0.is_finite() && b.2.is_finite())
+                .map(|b| (b.0, b.2));
+            let lower = s
+                .band
+                .iter()
+                .rev()
+                .filter(|b| b.0.is_finite() && b.1.is_finite())
+                .map(|b| (b.0, b.1));
+            let outline: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    color.mix(0.18).filled(),
+                )))
+                .map_err(plot_err)?;
+        }
+        let style = ShapeStyle::from(&color).stroke_width(2);
+        let legend_style = style;
+        if s.markers {
+            chart
+                .draw_series(finite(&s.points).map(|p| Circle::new(p, 4, style.filled())))
+                .map_err(plot_err)?
+                .label(&s.label)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, legend_style.filled()));
+        } else {
+            chart
+                .draw_series(LineSeries::new(finite(&s.points), style))
+                .map_err(plot_err)?
+                .label(&s.label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], legend_style));
+        }
+    }
+    for (i, (label, y)) in panel.hlines.iter().enumerate() {
+        let color = PALETTE[(panel.series.len() + i) % PALETTE.len()];
+        let y = *y;
+        let style = ShapeStyle::from(&color).stroke_width(1);
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(xr.start, y), (xr.end, y)],
+                8,
+                6,
+                style,
+            ))
+            .map_err(plot_err)?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(plot_err)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_panel() -> Panel {
+        let pts: Vec<(f64, f64)> = (0..50)
+            .map(|i| (i as f64, (i as f64 / 5.0).sin()))
+            .collect();
+        let band = pts.iter().map(|&(x, y)| (x, y - 0.2, y + 0.2)).collect();
+        Panel {
+            title: "test".into(),
+            x_label: "Episode".into(),
+            y_label: "Reward".into(),
+            series: vec![Series {
+                label: "sin".into(),
+                points: pts,
+                band,
+                markers: false,
+            }],
+            hlines: vec![("optimum".into(), 1.0)],
+        }
+    }
+
+    #[test]
+    fn png_and_svg_are_written_with_their_magic_and_no_temp_left() {
+        let dir = tempfile::tempdir().unwrap();
+        let fig = Figure::stacked(vec![sample_panel(), sample_panel()]);
+        let png = dir.path().join("a.png");
+        fig.save(&png).unwrap();
+        assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+        let svg = dir.path().join("a.svg");
+        fig.save(&svg).unwrap();
+        assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn unknown_extension_is_an_error_not_a_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = Figure::single(sample_panel())
+            .save(&dir.path().join("a.bmpx"))
+            .unwrap_err();
+        assert!(err.to_string().contains(".png or .svg"));
+    }
+
+    #[test]
+    fn empty_and_non_finite_series_still_draw() {
+        let dir = tempfile::tempdir().unwrap();
+        let panel = Panel {
+            series: vec![Series::line(
+                "nan",
+                vec![(0.0, f64::NAN), (1.0, f64::INFINITY)],
+            )],
+            ..Panel::default()
+        };
+        Figure::single(panel)
+            .save(&dir.path().join("e.png"))
+            .unwrap();
+    }
+}

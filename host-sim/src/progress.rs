@@ -1,0 +1,91 @@
+//! Progress bars for long work: position, rate, ETA and a free-text message (e.g. the running
+//! average reward). When stderr is not a terminal (CI, a log file), a plain line is printed at
+//! most every few seconds instead, so background runs still show progress in their logs.
+
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// A progress display over a known number of units (episodes, steps).
+pub struct Progress {
+    bar: ProgressBar,
+    plain: Option<PlainLog>,
+}
+
+struct PlainLog {
+    label: String,
+    unit: String,
+    len: u64,
+    start: Instant,
+    last: Instant,
+    every: Duration,
+}
+
+impl Progress {
+    /// A bar for `len` units named `unit` ("episodes"), labelled `label` ("td3 seed 0").
+    pub fn new(label: &str, len: u64, unit: &str) -> Self {
+        let interactive = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let bar = ProgressBar::with_draw_target(
+            Some(len),
+            if interactive {
+                ProgressDrawTarget::stderr()
+            } else {
+                ProgressDrawTarget::hidden()
+            },
+        );
+        let template = format!(
+            "{{prefix:>12}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{per_sec}}, ETA {{eta}}) {{msg}}"
+        );
+        if let Ok(style) = ProgressStyle::with_template(&template) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(label.to_string());
+        let now = Instant::now();
+        let plain = (!interactive).then(|| PlainLog {
+            label: label.to_string(),
+            unit: unit.to_string(),
+            len,
+            start: now,
+            last: now,
+            every: Duration::from_secs(10),
+        });
+        Self { bar, plain }
+    }
+
+    /// A display that draws nothing (for tests and `--quiet`).
+    pub fn hidden() -> Self {
+        Self {
+            bar: ProgressBar::hidden(),
+            plain: None,
+        }
+    }
+
+    /// Sets the position to `pos` units and the trailing message.
+    pub fn update(&mut self, pos: u64, msg: impl Into<String>) {
+        let msg = msg.into();
+        self.bar.set_position(pos);
+        if let Some(p) = &mut self.plain {
+            let now = Instant::now();
+            if now.duration_since(p.last) >= p.every || pos >= p.len {
+                p.last = now;
+                let secs = now.duration_since(p.start).as_secs_f64();
+                let rate = pos as f64 / secs.max(1e-9);
+                let eta = if rate > 0.0 {
+                    (p.len.saturating_sub(pos)) as f64 / rate
+                } else {
+                    f64::NAN
+                };
+                eprintln!(
+                    "{}: {pos}/{} {} ({rate:.1}/s, ETA {eta:.0} s) {msg}",
+                    p.label, p.len, p.unit
+                );
+            }
+        }
+        self.bar.set_message(msg);
+    }
+
+    /// Ends the display, leaving the final state on screen.
+    pub fn finish(&self) {
+        self.bar.finish();
+    }
+}
