@@ -6,6 +6,9 @@
 //!
 //! - [`tabular`]: finite MDPs, grid worlds, Q-tables (f32 and fixed point), Q-learning and SARSA,
 //!   the training loop with MATLAB's `rlTrainingOptions` semantics, and dynamic programming.
+//! - [`link`]: the plant-controller link: postcard messages in COBS frames with a CRC-32C.
+//! - [`control`]: hardware-abstraction traits and the board-independent control loop.
+//! - [`firmware`]: the controller firmware every board runs (simulated, emulated, real).
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![cfg_attr(
@@ -13,4 +16,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod control;
+pub mod firmware;
+pub mod link;
 pub mod tabular;

@@ -1,0 +1,127 @@
+//! The firmware that runs on the controller board, written once for every board: the
+//! simulated one (rlfc-firmware-sim, on the host) and the emulated Cortex-M4F
+//! (firmware-sim/qemu). A board feeds it received bytes with `on_byte`; it answers over the
+//! board's serial port.
+//!
+//! - [`ControlFirmware`]: a policy in the [`crate::control::ControlLoop`], driven by
+//!   observation and tick frames.
+
+mod control;
+
+pub use control::ControlFirmware;
+
+use crate::control::{Clock, Serial};
+use crate::link::{MAX_FRAME, Message, ServiceStats, encode_frame};
+
+/// What the firmware needs from its board: a clock and a serial port, and optionally a stack
+/// measurement.
+pub trait Board: Clock + Serial {
+    /// Peak stack use so far, bytes, or 0 when the board cannot measure it.
+    fn stack_peak_bytes(&self) -> u32 {
+        0
+    }
+}
+
+/// Encodes `message` and writes it to the serial port. A message that does not fit a frame is
+/// a bug in this crate (every message is tested to fit); it is dropped rather than panicking,
+/// and the host notices the missing reply.
+fn send(board: &mut impl Board, message: &Message) {
+    let mut frame = [0u8; MAX_FRAME];
+    if let Ok(n) = encode_frame(message, &mut frame) {
+        board.write(&frame[..n]);
+    }
+}
+
+/// `us` microseconds in ticks of a `hz` clock, rounded down.
+fn ticks_from_us(us: u32, hz: u32) -> u64 {
+    u64::from(us) * u64::from(hz) / 1_000_000
+}
+
+/// Times the answers to ticks.
+#[derive(Clone, Copy, Debug)]
+struct ServiceTimer(ServiceStats);
+
+impl ServiceTimer {
+    const fn new() -> Self {
+        Self(ServiceStats {
+            count: 0,
+            worst_ticks: 0,
+            total_ticks: 0,
+        })
+    }
+
+    fn record(&mut self, start: u64, end: u64) {
+        let ticks = end.saturating_sub(start);
+        let s = &mut self.0;
+        s.count = s.count.saturating_add(1);
+        s.worst_ticks = s.worst_ticks.max(ticks);
+        s.total_ticks = s.total_ticks.saturating_add(ticks);
+    }
+
+    fn stats(&self) -> ServiceStats {
+        self.0
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::link::FrameDecoder;
+    use core::cell::Cell;
+
+    /// A board whose clock advances 7 ticks per read and whose serial port records what the
+    /// firmware writes.
+    #[derive(Default)]
+    pub(crate) struct TestBoard {
+        pub now: Cell<u64>,
+        pub written: std::vec::Vec<u8>,
+        pub stack: u32,
+    }
+
+    impl TestBoard {
+        /// Decodes and takes everything written so far.
+        pub fn replies(&mut self) -> std::vec::Vec<Message> {
+            let mut decoder = FrameDecoder::<{ crate::link::FRAME_CAPACITY }>::new();
+            let out = self
+                .written
+                .iter()
+                .filter_map(|&b| decoder.push(b))
+                .map(|r| r.unwrap())
+                .collect();
+            self.written.clear();
+            out
+        }
+    }
+
+    impl Clock for TestBoard {
+        fn hz(&self) -> u32 {
+            1_000_000
+        }
+        fn now(&self) -> u64 {
+            let t = self.now.get();
+            self.now.set(t + 7);
+            t
+        }
+    }
+
+    impl Serial for TestBoard {
+        fn read_byte(&mut self) -> Option<u8> {
+            None
+        }
+        fn write(&mut self, bytes: &[u8]) {
+            self.written.extend_from_slice(bytes);
+        }
+    }
+
+    impl Board for TestBoard {
+        fn stack_peak_bytes(&self) -> u32 {
+            self.stack
+        }
+    }
+
+    #[test]
+    fn microseconds_convert_to_ticks() {
+        assert_eq!(ticks_from_us(25_000, 25_000_000), 625_000);
+        assert_eq!(ticks_from_us(u32::MAX, u32::MAX), 18_446_744_065_119);
+    }
+}
