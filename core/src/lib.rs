@@ -9,6 +9,7 @@
 //! - [`link`]: the plant-controller link: postcard messages in COBS frames with a CRC-32C.
 //! - [`control`]: hardware-abstraction traits and the board-independent control loop.
 //! - [`firmware`]: the controller firmware every board runs (simulated, emulated, real).
+//! - [`fixed`]: Q16.16 fixed point with saturating arithmetic.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![cfg_attr(
@@ -18,5 +19,6 @@
 
 pub mod control;
 pub mod firmware;
+pub mod fixed;
 pub mod link;
 pub mod tabular;
