@@ -1,2 +1,24 @@
-//! The simulated microcontroller: a board that runs rlfc-core's control loop against a plant,
-//! with quantized sensors and actuators, link faults and a compute budget (issue #7).
+//! The simulated microcontroller: a board that runs rlfc-core's firmware against a plant,
+//! with quantized sensors and actuators, compute delay, clock jitter, link faults and a
+//! compute budget (issue #7); and the same session against the Cortex-M4F firmware under QEMU.
+//!
+//! - [`plant`]: the plant as the board sees it ([`Plant`]; host-sim's `Env` plugs in).
+//! - [`board`]: the board's sensors, actuators and timing ([`BoardConfig`]).
+//! - [`faults`]: faults on demand ([`FaultConfig`]) and their counts.
+//! - [`device`]: the controller end of the link ([`Device`]): in process ([`SimDevice`]).
+//! - [`session`]: a HIL session ([`run_control`]) and the host reference ([`run_direct`]).
+
+pub mod board;
+pub mod device;
+pub mod faults;
+pub mod plant;
+pub mod session;
+
+pub use board::{ActuatorConfig, BoardConfig, BoardConfigError, SensorConfig, TimingConfig};
+pub use device::{Device, DeviceError, SimClock, SimDevice, Timed};
+pub use faults::{FaultConfig, FaultCounts, FaultSpecError, StuckActuator};
+pub use plant::{Channel, DEFAULT_FULL_SCALE, Plant, PlantError, PlantStep};
+pub use session::{
+    DirectEpisode, EpisodeReport, HilError, HilOptions, HilReport, accumulate, run_control,
+    run_direct,
+};

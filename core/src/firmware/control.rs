@@ -11,7 +11,7 @@ use crate::link::{
     Tick,
 };
 
-use super::{Board, ServiceTimer, send, ticks_from_us};
+use super::{Board, Firmware, ServiceTimer, send, ticks_from_us};
 
 /// The firmware of a controller board: it decodes frames as their bytes arrive, keeps the
 /// newest observation, and at every [`Tick`] runs one [`ControlLoop`] step on it and sends
@@ -232,6 +232,14 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
     /// The control loop (its action, statistics and controller).
     pub fn control(&self) -> &ControlLoop<C, OBS, ACT> {
         &self.control
+    }
+}
+
+impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> Firmware
+    for ControlFirmware<C, OBS, ACT>
+{
+    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B) {
+        ControlFirmware::on_byte(self, byte, board);
     }
 }
 

@@ -22,6 +22,13 @@ pub trait Board: Clock + Serial {
     }
 }
 
+/// Firmware driven by the bytes its board receives.
+pub trait Firmware {
+    /// Handles one received byte; at the end of a frame, acts on it and writes any reply to
+    /// the board's serial port.
+    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B);
+}
+
 /// Encodes `message` and writes it to the serial port. A message that does not fit a frame is
 /// a bug in this crate (every message is tested to fit); it is dropped rather than panicking,
 /// and the host notices the missing reply.
