@@ -10,6 +10,8 @@
 //! - [`control`]: hardware-abstraction traits and the board-independent control loop.
 //! - [`firmware`]: the controller firmware every board runs (simulated, emulated, real).
 //! - [`fixed`]: Q16.16 fixed point with saturating arithmetic.
+//! - [`policy`]: the policy file (postcard header, parameters read in place, CRC32) and actor
+//!   inference in f32 and int8 fixed point with const-generic layer sizes.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![cfg_attr(
@@ -21,4 +23,5 @@ pub mod control;
 pub mod firmware;
 pub mod fixed;
 pub mod link;
+pub mod policy;
 pub mod tabular;

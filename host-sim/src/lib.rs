@@ -7,4 +7,5 @@ pub mod cli;
 pub mod env;
 pub mod io;
 pub mod plot;
+pub mod policy;
 pub mod progress;

@@ -1,12 +1,433 @@
-//! `rlfc policy`: Policy files.
+//! `rlfc policy`: inspect, quantize, evaluate, compare and generate policy files.
 
-use clap::Args;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+use rlfc_core::policy::{NumberFormat, Policy, crc32};
+
+use crate::io::{write_atomic, write_json_atomic};
+use crate::policy::{
+    ActorDesc, InitStyle, LoadedPolicy, encode_f32, load, measure_error, quantize, random_actor,
+    random_observations,
+};
 
 /// Arguments of `rlfc policy`.
 #[derive(Debug, Args)]
-pub struct PolicyArgs {}
+pub struct PolicyArgs {
+    /// What to do with policy files.
+    #[command(subcommand)]
+    pub command: PolicyCommand,
+}
+
+/// The `rlfc policy` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum PolicyCommand {
+    /// Print a file's header, layer sizes, parameter bytes and checksum status.
+    Inspect(InspectArgs),
+    /// Quantize an f32 policy file to int8, calibrated on observations; report the error.
+    Quantize(QuantizeArgs),
+    /// Print the actions a policy computes for observations.
+    Eval(EvalArgs),
+    /// Action error of one policy against another (e.g. int8 against its f32 original).
+    Compare(CompareArgs),
+    /// Write a seeded random actor (fixtures, benchmarks, trying the pipeline untrained).
+    Random(RandomArgs),
+}
+
+/// Arguments of `rlfc policy inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The policy file.
+    pub file: PathBuf,
+}
+
+/// Where observations come from.
+#[derive(Debug, Args)]
+pub struct ObsSource {
+    /// Observations as CSV: one row per observation, one column per observation value; an
+    /// optional first line of names and lines starting with '#' are skipped.
+    #[arg(long, value_name = "OBS.csv", conflicts_with = "random")]
+    pub obs: Option<PathBuf>,
+    /// Instead of a CSV, N standard-normal observations (in the policy's raw input units).
+    #[arg(long, value_name = "N")]
+    pub random: Option<usize>,
+    /// Seed for --random.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Arguments of `rlfc policy quantize`.
+#[derive(Debug, Args)]
+pub struct QuantizeArgs {
+    /// The f32 policy file to quantize.
+    pub input: PathBuf,
+    /// Calibration observations as CSV (recorded from rollouts: the best choice).
+    #[arg(long, value_name = "OBS.csv", conflicts_with = "random")]
+    pub calib: Option<PathBuf>,
+    /// Instead of --calib, N standard-normal observations.
+    #[arg(long, value_name = "N")]
+    pub random: Option<usize>,
+    /// Seed for --random (validation uses seed + 1).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Held-out validation observations as CSV (with --random: 10,000 fresh random ones
+    /// unless given).
+    #[arg(long, value_name = "OBS.csv")]
+    pub validate: Option<PathBuf>,
+    /// Where to write the int8 policy file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the report (per-layer scales, errors) as JSON here.
+    #[arg(long, value_name = "REPORT.json")]
+    pub report: Option<PathBuf>,
+}
+
+/// Arguments of `rlfc policy eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The policy file.
+    pub file: PathBuf,
+    /// Observations.
+    #[command(flatten)]
+    pub source: ObsSource,
+    /// Write the actions as CSV here instead of printing them.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print each action as its f32 bit pattern (hex) too.
+    #[arg(long)]
+    pub bits: bool,
+}
+
+/// Arguments of `rlfc policy compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The reference policy (e.g. the f32 file).
+    pub reference: PathBuf,
+    /// The candidate (e.g. the int8 file).
+    pub candidate: PathBuf,
+    /// Observations.
+    #[command(flatten)]
+    pub source: ObsSource,
+}
+
+/// Arguments of `rlfc policy random`.
+#[derive(Debug, Args)]
+pub struct RandomArgs {
+    /// Layer widths, observations first, actions last (ReLU hidden layers, tanh output).
+    #[arg(long, value_delimiter = ',', default_value = "29,400,300,6")]
+    pub sizes: Vec<usize>,
+    /// How the weights are drawn.
+    #[arg(long, value_enum, default_value_t = InitStyle::Trained)]
+    pub init: InitStyle,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where to write the f32 policy file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
 
 /// Runs `rlfc policy`.
-pub fn run(_args: PolicyArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`rlfc policy` is not built yet (issue #3)")
+pub fn run(args: PolicyArgs) -> anyhow::Result<()> {
+    match args.command {
+        PolicyCommand::Inspect(a) => inspect(&a),
+        PolicyCommand::Quantize(a) => run_quantize(&a),
+        PolicyCommand::Eval(a) => eval(&a),
+        PolicyCommand::Compare(a) => compare(&a),
+        PolicyCommand::Random(a) => random(&a),
+    }
+}
+
+fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
+    let bytes =
+        std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
+    print!("{}", describe(&args.file, &bytes));
+    Policy::decode(&bytes)
+        .with_context(|| format!("{} is not a valid policy", args.file.display()))?;
+    Ok(())
+}
+
+/// The text `rlfc policy inspect` prints: everything decodable, then the check results.
+pub fn describe(path: &Path, bytes: &[u8]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "file:        {} ({} bytes)", path.display(), bytes.len());
+    let policy = match Policy::decode_unverified(bytes) {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = writeln!(s, "status:      INVALID: {e}");
+            return s;
+        }
+    };
+    let h = policy.header();
+    let m = &h.metadata;
+    let _ = writeln!(
+        s,
+        "format:      version {}, {}",
+        rlfc_core::policy::VERSION,
+        h.format
+    );
+    let _ = writeln!(s, "name:        {:?}", m.name);
+    let _ = writeln!(
+        s,
+        "algorithm:   {:?}, episodes {}, seed {}",
+        m.algorithm, m.episodes, m.seed
+    );
+    let sizes: Vec<String> = std::iter::once(policy.observations())
+        .chain(policy.layers().iter().map(|l| l.outputs as usize))
+        .map(|n| n.to_string())
+        .collect();
+    let _ = writeln!(s, "architecture: {}", sizes.join(" -> "));
+    for (i, l) in policy.layers().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  layer {i}: {} -> {} {}, {} parameter bytes",
+            l.inputs,
+            l.outputs,
+            l.activation,
+            l.param_bytes(h.format)
+        );
+        if let Some(q) = policy.dense_q8(i) {
+            let qp = q.quant();
+            let _ = writeln!(
+                s,
+                "    int8: input scale {:e} zero {}, output scale {:e} zero {}",
+                qp.input_scale, qp.input_zero_point, qp.output_scale, qp.output_zero_point
+            );
+        }
+    }
+    let names = |it: &mut dyn Iterator<Item = &str>| it.collect::<Vec<_>>().join(", ");
+    let _ = writeln!(s, "observations: [{}]", names(&mut m.observation_names()));
+    let _ = writeln!(s, "actions:      [{}]", names(&mut m.action_names()));
+    let _ = writeln!(
+        s,
+        "sizes:       header {} bytes, parameters {} bytes, CRC 4 bytes",
+        policy.header_len(),
+        policy.params().len()
+    );
+    let body_end = policy.header_len() + policy.params().len();
+    let stored = bytes
+        .get(body_end..)
+        .and_then(|c| c.try_into().ok())
+        .map(u32::from_le_bytes);
+    let computed = crc32(bytes.get(..body_end).unwrap_or_default());
+    match stored {
+        Some(stored) if stored == computed => {
+            let _ = writeln!(s, "checksum:    OK ({computed:#010x})");
+        }
+        Some(stored) => {
+            let _ = writeln!(
+                s,
+                "checksum:    MISMATCH (stored {stored:#010x}, computed {computed:#010x})"
+            );
+        }
+        None => {
+            let _ = writeln!(s, "checksum:    missing");
+        }
+    }
+    match Policy::decode(bytes) {
+        Ok(_) => {
+            let _ = writeln!(s, "status:      valid");
+        }
+        Err(e) => {
+            let _ = writeln!(s, "status:      INVALID: {e}");
+        }
+    }
+    s
+}
+
+/// Reads observations from CSV (row-major), checking every row has `n_obs` values.
+pub fn read_obs_csv(path: &Path, n_obs: usize) -> anyhow::Result<Vec<f32>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut out = Vec::new();
+    let mut first = true;
+    for (line_no, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parsed: Result<Vec<f32>, _> = fields.iter().map(|f| f.parse::<f32>()).collect();
+        match parsed {
+            Ok(row) => {
+                if row.len() != n_obs {
+                    bail!(
+                        "{} line {}: {} values, the policy takes {n_obs} observations",
+                        path.display(),
+                        line_no + 1,
+                        row.len()
+                    );
+                }
+                if let Some(i) = row.iter().position(|v| !v.is_finite()) {
+                    bail!(
+                        "{} line {}: value {} is not finite",
+                        path.display(),
+                        line_no + 1,
+                        i + 1
+                    );
+                }
+                out.extend(row);
+            }
+            Err(_) if first => {} // a header line of names
+            Err(e) => bail!("{} line {}: {e}", path.display(), line_no + 1),
+        }
+        first = false;
+    }
+    if out.is_empty() {
+        bail!("{} holds no observations", path.display());
+    }
+    Ok(out)
+}
+
+fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
+    match (&source.obs, source.random) {
+        (Some(path), _) => read_obs_csv(path, n_obs),
+        (None, Some(n)) => Ok(random_observations(n_obs, n, source.seed)),
+        (None, None) => bail!("give --obs OBS.csv or --random N"),
+    }
+}
+
+fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
+    let bytes =
+        std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
+    let policy =
+        Policy::decode(&bytes).with_context(|| format!("decoding {}", args.input.display()))?;
+    if policy.format() != NumberFormat::F32 {
+        bail!(
+            "{} is already {}; quantize an f32 file",
+            args.input.display(),
+            policy.format()
+        );
+    }
+    let desc = ActorDesc::from_policy(&policy)?;
+    let n_obs = desc.observations();
+    let calib = match (&args.calib, args.random) {
+        (Some(path), _) => read_obs_csv(path, n_obs)?,
+        (None, Some(n)) => random_observations(n_obs, n, args.seed),
+        (None, None) => bail!("give --calib OBS.csv or --random N"),
+    };
+    let validation = match (&args.validate, args.random) {
+        (Some(path), _) => Some(read_obs_csv(path, n_obs)?),
+        (None, Some(_)) => Some(random_observations(n_obs, 10_000, args.seed + 1)),
+        (None, None) => None,
+    };
+    let q = quantize(&desc, &calib)?;
+    println!(
+        "layer  act       input scale  zero  output scale  zero  weight scales            f32 output range"
+    );
+    for l in &q.layers {
+        println!(
+            "{:>5}  {:<8}  {:>11.4e}  {:>4}  {:>12.4e}  {:>4}  [{:.3e}, {:.3e}]  [{:.3}, {:.3}]",
+            l.layer,
+            l.activation,
+            l.input_scale,
+            l.input_zero_point,
+            l.output_scale,
+            l.output_zero_point,
+            l.weight_scale_min,
+            l.weight_scale_max,
+            l.output_min,
+            l.output_max
+        );
+    }
+    let print = |what: &str, e: &crate::policy::ErrorStats| {
+        println!(
+            "{what}: {} observations, action error max {:.3e} mean {:.3e} ({:.3} % of the action range)",
+            e.samples,
+            e.max_abs,
+            e.mean_abs,
+            100.0 * e.max_fraction_of_range
+        );
+    };
+    print("calibration", &q.calibration_error);
+    let validation_error = match validation {
+        Some(obs) => {
+            let reference = LoadedPolicy::from_bytes(bytes.clone())?;
+            let candidate = LoadedPolicy::from_bytes(q.bytes.clone())?;
+            let e = measure_error(&reference, &candidate, &obs)?;
+            print("validation", &e);
+            Some(e)
+        }
+        None => None,
+    };
+    write_atomic(&args.out, &q.bytes)?;
+    println!(
+        "wrote {} ({} bytes; f32 file {} bytes)",
+        args.out.display(),
+        q.bytes.len(),
+        bytes.len()
+    );
+    if let Some(path) = &args.report {
+        let report = serde_json::json!({
+            "input": args.input, "output": args.out, "layers": q.layers,
+            "calibration": q.calibration_error, "validation": validation_error,
+        });
+        write_json_atomic(path, &report)?;
+    }
+    Ok(())
+}
+
+fn eval(args: &EvalArgs) -> anyhow::Result<()> {
+    let policy = load(&args.file)?;
+    let obs = observations(&args.source, policy.observations())?;
+    let actions = policy.forward_batch(&obs)?;
+    let mut text = String::new();
+    for row in actions.chunks_exact(policy.actions()) {
+        let values: Vec<String> = row
+            .iter()
+            .map(|a| {
+                if args.bits {
+                    format!("{a:e} ({:08x})", a.to_bits())
+                } else {
+                    format!("{a:e}")
+                }
+            })
+            .collect();
+        let _ = writeln!(text, "{}", values.join(","));
+    }
+    match &args.out {
+        Some(path) => {
+            write_atomic(path, text.as_bytes())?;
+            println!(
+                "wrote {} actions to {}",
+                actions.len() / policy.actions(),
+                path.display()
+            );
+        }
+        None => print!("{text}"),
+    }
+    Ok(())
+}
+
+fn compare(args: &CompareArgs) -> anyhow::Result<()> {
+    let reference = load(&args.reference)?;
+    let candidate = load(&args.candidate)?;
+    if (reference.observations(), reference.actions())
+        != (candidate.observations(), candidate.actions())
+    {
+        bail!("the two policies have different observation or action counts");
+    }
+    let obs = observations(&args.source, reference.observations())?;
+    let e = measure_error(&reference, &candidate, &obs)?;
+    println!(
+        "{} observations: action error max {:.3e} mean {:.3e} ({:.3} % of the action range)",
+        e.samples,
+        e.max_abs,
+        e.mean_abs,
+        100.0 * e.max_fraction_of_range
+    );
+    Ok(())
+}
+
+fn random(args: &RandomArgs) -> anyhow::Result<()> {
+    if args.sizes.len() < 2 {
+        bail!("--sizes needs at least two widths (observations and actions)");
+    }
+    let desc = random_actor(&args.sizes, args.init, args.seed);
+    let bytes = encode_f32(&desc)?;
+    write_atomic(&args.out, &bytes)?;
+    println!("wrote {} ({} bytes)", args.out.display(), bytes.len());
+    Ok(())
 }

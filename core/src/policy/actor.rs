@@ -1,0 +1,501 @@
+//! Actors with compile-time layer sizes over a decoded [`Policy`]: one type per depth
+//! (1, 2 or 3 hidden layers), either number format, weights read in place.
+//!
+//! RAM: the actor itself holds only slices into the file; [`Actor2::forward`] keeps the
+//! normalized observation and one buffer per hidden layer on the stack (f32: `4 * (OBS + H1 +
+//! H2)` bytes; int8: `4 * OBS + OBS + H1 + H2` bytes).
+
+use super::dense::{ActionScaling, DenseF32, Normalization};
+use super::error::{Dim, PolicyError};
+use super::format::{NumberFormat, Policy};
+use super::quant::DenseQ8;
+
+/// The kernels of one policy, resolved once at construction.
+#[derive(Clone, Copy, Debug)]
+enum Layers<'a, const N: usize> {
+    F32([DenseF32<'a>; N]),
+    Int8([DenseQ8<'a>; N]),
+}
+
+/// What every actor holds: normalization, layers, action scaling.
+#[derive(Clone, Copy, Debug)]
+struct Net<'a, const N: usize> {
+    normalization: Normalization<'a>,
+    layers: Layers<'a, N>,
+    scaling: ActionScaling<'a>,
+}
+
+impl<'a, const N: usize> Net<'a, N> {
+    /// Checks `policy` against the compiled sizes `dims` (`dims[0]` observations, then each
+    /// layer's outputs) and resolves the layers.
+    fn new(
+        policy: &Policy<'a>,
+        dims: [usize; N],
+        observations: usize,
+    ) -> Result<Self, PolicyError> {
+        let layers = policy.layers();
+        check(Dim::Layers, layers.len(), N)?;
+        check(Dim::Observations, policy.observations(), observations)?;
+        for (index, (layer, &compiled)) in layers.iter().zip(&dims).enumerate() {
+            let dim = if index + 1 == N {
+                Dim::Actions
+            } else {
+                Dim::Hidden(index as u8 + 1)
+            };
+            check(dim, layer.outputs as usize, compiled)?;
+        }
+        let missing = PolicyError::LayerCount {
+            found: layers.len() as u32,
+        };
+        let layers = match policy.format() {
+            NumberFormat::F32 => Layers::F32(try_array(|i| policy.dense_f32(i)).ok_or(missing)?),
+            NumberFormat::Int8 => Layers::Int8(try_array(|i| policy.dense_q8(i)).ok_or(missing)?),
+        };
+        Ok(Self {
+            normalization: policy.normalization(),
+            layers,
+            scaling: policy.action_scaling(),
+        })
+    }
+}
+
+fn check(dim: Dim, in_file: usize, compiled: usize) -> Result<(), PolicyError> {
+    if in_file == compiled {
+        Ok(())
+    } else {
+        Err(PolicyError::Architecture {
+            dim,
+            in_file: in_file as u32,
+            compiled: compiled as u32,
+        })
+    }
+}
+
+/// `[f(0), ..., f(N - 1)]`, or `None` if any is `None`.
+fn try_array<T: Copy, const N: usize>(f: impl Fn(usize) -> Option<T>) -> Option<[T; N]> {
+    let first = f(0)?;
+    let mut out = [first; N];
+    for (i, slot) in out.iter_mut().enumerate().skip(1) {
+        *slot = f(i)?;
+    }
+    Some(out)
+}
+
+macro_rules! actor_doc {
+    () => {
+        "\n\nConstruct with `new(&policy)`, which fails with [`PolicyError::Architecture`] \
+         naming the dimension when the file's sizes differ from the compiled ones. \
+         `forward` is infallible: normalization, the dense layers (f32 or int8, as in the \
+         file), then action scaling."
+    };
+}
+
+/// An actor `OBS -> ACT` with one hidden layer of `H1` units.
+#[doc = actor_doc!()]
+#[derive(Clone, Copy, Debug)]
+pub struct Actor1<'a, const OBS: usize, const H1: usize, const ACT: usize> {
+    net: Net<'a, 2>,
+}
+
+impl<'a, const OBS: usize, const H1: usize, const ACT: usize> Actor1<'a, OBS, H1, ACT> {
+    /// Checks the policy's sizes against `OBS`, `H1`, `ACT`.
+    pub fn new(policy: &Policy<'a>) -> Result<Self, PolicyError> {
+        const { assert!(OBS > 0 && H1 > 0 && ACT > 0) };
+        Ok(Self {
+            net: Net::new(policy, [H1, ACT], OBS)?,
+        })
+    }
+
+    /// Computes the action for `obs`.
+    pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
+        let mut x = [0.0f32; OBS];
+        self.net.normalization.apply(obs, &mut x);
+        match &self.net.layers {
+            Layers::F32([l1, out]) => {
+                let mut h1 = [0.0f32; H1];
+                l1.forward(&x, &mut h1);
+                out.forward(&h1, action);
+            }
+            Layers::Int8([l1, out]) => {
+                let mut q = [0i8; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i8; H1];
+                l1.forward(&q, &mut h1);
+                out.forward_output(&h1, action);
+            }
+        }
+        self.net.scaling.apply(action);
+    }
+}
+
+/// An actor `OBS -> ACT` with hidden layers of `H1` and `H2` units (MATLAB's actor is
+/// `Actor2<29, 400, 300, 6>`).
+#[doc = actor_doc!()]
+#[derive(Clone, Copy, Debug)]
+pub struct Actor2<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize> {
+    net: Net<'a, 3>,
+}
+
+impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
+    Actor2<'a, OBS, H1, H2, ACT>
+{
+    /// Checks the policy's sizes against `OBS`, `H1`, `H2`, `ACT`.
+    pub fn new(policy: &Policy<'a>) -> Result<Self, PolicyError> {
+        const { assert!(OBS > 0 && H1 > 0 && H2 > 0 && ACT > 0) };
+        Ok(Self {
+            net: Net::new(policy, [H1, H2, ACT], OBS)?,
+        })
+    }
+
+    /// Computes the action for `obs`.
+    pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
+        let mut x = [0.0f32; OBS];
+        self.net.normalization.apply(obs, &mut x);
+        match &self.net.layers {
+            Layers::F32([l1, l2, out]) => {
+                let mut h1 = [0.0f32; H1];
+                l1.forward(&x, &mut h1);
+                let mut h2 = [0.0f32; H2];
+                l2.forward(&h1, &mut h2);
+                out.forward(&h2, action);
+            }
+            Layers::Int8([l1, l2, out]) => {
+                let mut q = [0i8; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i8; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i8; H2];
+                l2.forward(&h1, &mut h2);
+                out.forward_output(&h2, action);
+            }
+        }
+        self.net.scaling.apply(action);
+    }
+}
+
+/// An actor `OBS -> ACT` with hidden layers of `H1`, `H2` and `H3` units.
+#[doc = actor_doc!()]
+#[derive(Clone, Copy, Debug)]
+pub struct Actor3<
+    'a,
+    const OBS: usize,
+    const H1: usize,
+    const H2: usize,
+    const H3: usize,
+    const ACT: usize,
+> {
+    net: Net<'a, 4>,
+}
+
+impl<'a, const OBS: usize, const H1: usize, const H2: usize, const H3: usize, const ACT: usize>
+    Actor3<'a, OBS, H1, H2, H3, ACT>
+{
+    /// Checks the policy's sizes against `OBS`, `H1`, `H2`, `H3`, `ACT`.
+    pub fn new(policy: &Policy<'a>) -> Result<Self, PolicyError> {
+        const { assert!(OBS > 0 && H1 > 0 && H2 > 0 && H3 > 0 && ACT > 0) };
+        Ok(Self {
+            net: Net::new(policy, [H1, H2, H3, ACT], OBS)?,
+        })
+    }
+
+    /// Computes the action for `obs`.
+    pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
+        let mut x = [0.0f32; OBS];
+        self.net.normalization.apply(obs, &mut x);
+        match &self.net.layers {
+            Layers::F32([l1, l2, l3, out]) => {
+                let mut h1 = [0.0f32; H1];
+                l1.forward(&x, &mut h1);
+                let mut h2 = [0.0f32; H2];
+                l2.forward(&h1, &mut h2);
+                let mut h3 = [0.0f32; H3];
+                l3.forward(&h2, &mut h3);
+                out.forward(&h3, action);
+            }
+            Layers::Int8([l1, l2, l3, out]) => {
+                let mut q = [0i8; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i8; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i8; H2];
+                l2.forward(&h1, &mut h2);
+                let mut h3 = [0i8; H3];
+                l3.forward(&h2, &mut h3);
+                out.forward_output(&h3, action);
+            }
+        }
+        self.net.scaling.apply(action);
+    }
+}
+
+/// Runtime-sized inference, for callers that know the sizes only at run time (host tools,
+/// simulators). Same kernels and bits as the typed actors.
+impl Policy<'_> {
+    /// Scratch lengths [`Policy::forward_dyn`] needs: `(f32, i8)` elements.
+    pub fn scratch_len(&self) -> (usize, usize) {
+        let n = self.observations() + 2 * self.max_width();
+        match self.format() {
+            NumberFormat::F32 => (n, 0),
+            NumberFormat::Int8 => (self.observations(), n),
+        }
+    }
+
+    /// Computes the action for `obs` with caller-provided scratch buffers of at least
+    /// [`Policy::scratch_len`] elements. Fails only on wrong buffer lengths.
+    pub fn forward_dyn(
+        &self,
+        obs: &[f32],
+        action: &mut [f32],
+        f32_scratch: &mut [f32],
+        i8_scratch: &mut [i8],
+    ) -> Result<(), PolicyError> {
+        let length = |expected: usize, found: usize| {
+            if expected == found {
+                Ok(())
+            } else {
+                Err(PolicyError::BufferLength { expected, found })
+            }
+        };
+        length(self.observations(), obs.len())?;
+        length(self.actions(), action.len())?;
+        let (need_f, need_q) = self.scratch_len();
+        let short = |expected: usize, found: usize| PolicyError::BufferLength { expected, found };
+        let f_short = short(need_f, f32_scratch.len());
+        let (x, f_rest) = f32_scratch
+            .split_at_mut_checked(self.observations())
+            .ok_or(f_short)?;
+        self.normalization().apply(obs, x);
+        let last = self.layers().len().saturating_sub(1);
+        let width = self.max_width();
+        match self.format() {
+            NumberFormat::F32 => {
+                let (mut src, rest) = f_rest.split_at_mut_checked(width).ok_or(f_short)?;
+                let mut dst = rest.get_mut(..width).ok_or(f_short)?;
+                for index in 0..=last {
+                    let layer = self.dense_f32(index).ok_or(f_short)?;
+                    let (inputs, outputs) =
+                        (layer.desc().inputs as usize, layer.desc().outputs as usize);
+                    let input: &[f32] = if index == 0 {
+                        x
+                    } else {
+                        src.get(..inputs).unwrap_or_default()
+                    };
+                    if index == last {
+                        layer.forward(input, action);
+                    } else {
+                        layer.forward(input, dst.get_mut(..outputs).unwrap_or_default());
+                        core::mem::swap(&mut src, &mut dst);
+                    }
+                }
+            }
+            NumberFormat::Int8 => {
+                let too_short = short(need_q, i8_scratch.len());
+                let (q, q_rest) = i8_scratch
+                    .split_at_mut_checked(self.observations())
+                    .ok_or(too_short)?;
+                let (mut src, rest) = q_rest.split_at_mut_checked(width).ok_or(too_short)?;
+                let mut dst = rest.get_mut(..width).ok_or(too_short)?;
+                for index in 0..=last {
+                    let layer = self.dense_q8(index).ok_or(too_short)?;
+                    let (inputs, outputs) =
+                        (layer.desc().inputs as usize, layer.desc().outputs as usize);
+                    if index == 0 {
+                        layer.quantize_input(x, q);
+                    }
+                    let input: &[i8] = if index == 0 {
+                        q
+                    } else {
+                        src.get(..inputs).unwrap_or_default()
+                    };
+                    if index == last {
+                        layer.forward_output(input, action);
+                    } else {
+                        layer.forward(input, dst.get_mut(..outputs).unwrap_or_default());
+                        core::mem::swap(&mut src, &mut dst);
+                    }
+                }
+            }
+        }
+        self.action_scaling().apply(action);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::error::QuantFault;
+    use crate::policy::format::tests::{TINY_PARAMS, tiny_file, tiny_layers};
+    use crate::policy::format::{Header, Metadata, encode};
+    use crate::policy::quant::LayerQuant;
+    use std::vec::Vec;
+
+    /// The tiny net in int8: identity weights scaled by 1/64, ReLU hidden, tanh output.
+    fn tiny_int8_file() -> Vec<u8> {
+        let header = Header::new(NumberFormat::Int8, &tiny_layers(), Metadata::EMPTY).unwrap();
+        let mut p = Vec::new();
+        let f32s = |p: &mut Vec<u8>, v: &[f32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let i32s = |p: &mut Vec<u8>, v: &[i32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        f32s(&mut p, &[0.0, 0.0, 1.0, 1.0]);
+        let q0 = LayerQuant {
+            input_scale: 1.0 / 64.0,
+            input_zero_point: 0,
+            output_scale: 1.0 / 32.0,
+            output_zero_point: -128,
+        };
+        p.extend(q0.to_le_bytes());
+        p.extend([64u8, 0, 0, 64]); // W0 = I with s_w = 1/64
+        i32s(&mut p, &[0, 0]); // bias
+        i32s(&mut p, &[1 << 30, 1 << 30]); // s_in s_w / s_out = 2^-7
+        i32s(&mut p, &[-6, -6]);
+        let q1 = LayerQuant {
+            input_scale: 1.0 / 32.0,
+            input_zero_point: -128,
+            output_scale: 1.0 / 32768.0,
+            output_zero_point: 0,
+        };
+        p.extend(q1.to_le_bytes());
+        p.extend([64u8, (-64i8) as u8]); // W1 = [1, -1]
+        i32s(&mut p, &[0]); // -z_in * (64 - 64) = 0
+        i32s(&mut p, &[1 << 30]); // s_in s_w / 2^-12 = 2
+        i32s(&mut p, &[2]);
+        f32s(&mut p, &[1.0, 0.0]);
+        let mut out = [0u8; 256];
+        let n = encode(&header, &p, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    #[test]
+    fn f32_actor_computes_the_tiny_net() {
+        let file = tiny_file();
+        let policy = Policy::decode(&file).unwrap();
+        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+        let mut action = [0.0];
+        actor.forward(&[1.5, 1.0], &mut action);
+        // x = [1.5, 1.0]; h = relu([0.75, 2.25]); y = 2 * tanh(0.75 - 2.25 + 0.125).
+        assert_eq!(action[0].to_bits(), (2.0 * libm::tanhf(-1.375)).to_bits());
+        assert_eq!(TINY_PARAMS[13], 2.0);
+    }
+
+    #[test]
+    fn int8_actor_computes_the_tiny_net_in_fixed_point() {
+        let file = tiny_int8_file();
+        let policy = Policy::decode(&file).unwrap();
+        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+        let mut action = [0.0];
+        actor.forward(&[0.5, 0.25], &mut action);
+        // q = [32, 16]; h = [-112, -120] (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
+        assert_eq!(action[0], 8025.0 / 32768.0);
+    }
+
+    #[test]
+    fn runtime_forward_gives_the_same_bits_as_the_typed_actor() {
+        for file in [tiny_file(), tiny_int8_file()] {
+            let policy = Policy::decode(&file).unwrap();
+            let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+            let (nf, nq) = policy.scratch_len();
+            let (mut f, mut q) = (std::vec![0.0; nf], std::vec![0i8; nq]);
+            for obs in [[1.5f32, 1.0], [-3.0, 0.7], [0.1, -0.2]] {
+                let (mut typed, mut dynamic) = ([0.0f32], [0.0f32]);
+                actor.forward(&obs, &mut typed);
+                policy
+                    .forward_dyn(&obs, &mut dynamic, &mut f, &mut q)
+                    .unwrap();
+                assert_eq!(typed[0].to_bits(), dynamic[0].to_bits());
+            }
+            assert!(matches!(
+                policy.forward_dyn(&[0.0; 3], &mut [0.0], &mut f, &mut q),
+                Err(PolicyError::BufferLength {
+                    expected: 2,
+                    found: 3
+                })
+            ));
+            assert!(matches!(
+                policy.forward_dyn(&[0.0; 2], &mut [0.0], &mut [], &mut []),
+                Err(PolicyError::BufferLength { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn architecture_mismatch_names_the_dimension() {
+        let file = tiny_file();
+        let policy = Policy::decode(&file).unwrap();
+        let err = |e: Result<(), PolicyError>| e.unwrap_err();
+        assert_eq!(
+            err(Actor1::<3, 2, 1>::new(&policy).map(|_| ())),
+            PolicyError::Architecture {
+                dim: Dim::Observations,
+                in_file: 2,
+                compiled: 3
+            }
+        );
+        assert_eq!(
+            err(Actor1::<2, 4, 1>::new(&policy).map(|_| ())),
+            PolicyError::Architecture {
+                dim: Dim::Hidden(1),
+                in_file: 2,
+                compiled: 4
+            }
+        );
+        assert_eq!(
+            err(Actor1::<2, 2, 6>::new(&policy).map(|_| ())),
+            PolicyError::Architecture {
+                dim: Dim::Actions,
+                in_file: 1,
+                compiled: 6
+            }
+        );
+        assert_eq!(
+            err(Actor2::<2, 2, 2, 1>::new(&policy).map(|_| ())),
+            PolicyError::Architecture {
+                dim: Dim::Layers,
+                in_file: 2,
+                compiled: 3
+            }
+        );
+    }
+
+    #[test]
+    fn quantization_faults_are_rejected_with_their_layer() {
+        let good = tiny_int8_file();
+        assert!(Policy::decode(&good).is_ok());
+        let header_len = Policy::decode(&good).unwrap().header_len();
+        let layer1 = header_len + 16 + 16 + 4 + 24; // after normalization and layer 0
+        let cases = [
+            (header_len + 16, (-1.0f32).to_bits(), 0, QuantFault::Scale),
+            (layer1, (1.0f32 / 16.0).to_bits(), 1, QuantFault::Chain),
+            (
+                layer1 + 8,
+                (1.0f32 / 256.0).to_bits(),
+                1,
+                QuantFault::TanhScale,
+            ),
+            (layer1 + 16 + 2 + 8, 31, 1, QuantFault::Shift { channel: 0 }),
+            (
+                layer1 + 16 + 2 + 4,
+                (-1i32) as u32,
+                1,
+                QuantFault::Multiplier { channel: 0 },
+            ),
+            (
+                layer1 + 16 + 2,
+                (1u32 << 30) + 1,
+                1,
+                QuantFault::Bias { channel: 0 },
+            ),
+        ];
+        for (at, value, layer, fault) in cases {
+            let mut bad = good.clone();
+            bad[at..at + 4].copy_from_slice(&value.to_le_bytes());
+            let body = bad.len() - 4;
+            let crc = crate::policy::crc32(&bad[..body]);
+            bad[body..].copy_from_slice(&crc.to_le_bytes());
+            assert_eq!(
+                Policy::decode(&bad).unwrap_err(),
+                PolicyError::Quantization { layer, fault },
+                "{fault:?}"
+            );
+        }
+    }
+}

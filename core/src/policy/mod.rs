@@ -1,0 +1,31 @@
+//! Actor inference on the device: the policy file, f32 and fixed-point dense layers, and
+//! actors whose layer sizes are const generics.
+//!
+//! ```text
+//! bytes in flash --Policy::decode--> Policy<'_> --Actor2::<OBS, H1, H2, ACT>::new--> actor
+//! actor.forward(&obs, &mut action)        // RAM: activations only, weights read in place
+//! ```
+//!
+//! - [`format`]: the file layout, [`Policy::decode`] (every check, never a panic) and
+//!   [`encode`] (used by the host builder).
+//! - [`dense`]: f32 kernels (`libm::tanhf`, documented summation order).
+//! - [`quant`]: int8 kernels with CMSIS-NN's requantization and a table tanh.
+//! - [`actor`]: [`Actor1`], [`Actor2`], [`Actor3`] (1 to 3 hidden layers), and the
+//!   runtime-sized [`Policy::forward_dyn`].
+//! - [`error`]: the error type, [`PolicyError`].
+
+pub mod actor;
+pub mod dense;
+pub mod error;
+pub mod format;
+mod le;
+pub mod quant;
+
+pub use actor::{Actor1, Actor2, Actor3};
+pub use dense::{ActionScaling, DenseF32, Normalization};
+pub use error::{Dim, HeaderField, NameList, PolicyError, QuantFault, Section};
+pub use format::{
+    Activation, CRC_BYTES, Header, LayerDesc, MAGIC, MAX_LAYERS, MAX_WIDTH, Metadata, NumberFormat,
+    Policy, VERSION, crc32, encode,
+};
+pub use quant::{DenseQ8, LayerQuant};

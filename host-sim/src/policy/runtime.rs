@@ -1,0 +1,99 @@
+//! A policy file loaded on the host, with sizes known only at run time.
+
+use std::path::Path;
+
+use rlfc_core::policy::{NumberFormat, Policy};
+
+use super::PolicyBuildError;
+
+/// A validated policy file held in memory; [`LoadedPolicy::forward`] runs it with the core
+/// kernels (the same bits as the device).
+#[derive(Clone, Debug)]
+pub struct LoadedPolicy {
+    bytes: Vec<u8>,
+    observations: usize,
+    actions: usize,
+    format: NumberFormat,
+}
+
+/// Reads and validates a policy file (every check of [`Policy::decode`]).
+pub fn load(path: &Path) -> Result<LoadedPolicy, PolicyBuildError> {
+    let bytes = std::fs::read(path).map_err(|source| PolicyBuildError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    LoadedPolicy::from_bytes(bytes)
+}
+
+impl LoadedPolicy {
+    /// Validates `bytes` (every check of [`Policy::decode`]) and keeps them.
+    pub fn from_bytes(bytes: Vec<u8>) -> Result<Self, PolicyBuildError> {
+        let policy = Policy::decode(&bytes)?;
+        let (observations, actions, format) =
+            (policy.observations(), policy.actions(), policy.format());
+        Ok(Self {
+            bytes,
+            observations,
+            actions,
+            format,
+        })
+    }
+
+    /// The decoded view (cheap: re-reads the header; the CRC was checked at load).
+    pub fn policy(&self) -> Result<Policy<'_>, PolicyBuildError> {
+        Ok(Policy::decode_unverified(&self.bytes)?)
+    }
+
+    /// The file's bytes.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    /// Observation count.
+    pub fn observations(&self) -> usize {
+        self.observations
+    }
+
+    /// Action count.
+    pub fn actions(&self) -> usize {
+        self.actions
+    }
+
+    /// Number format.
+    pub fn format(&self) -> NumberFormat {
+        self.format
+    }
+
+    /// Computes the action for one observation.
+    pub fn forward(&self, obs: &[f32], action: &mut [f32]) -> Result<(), PolicyBuildError> {
+        let policy = self.policy()?;
+        let (nf, nq) = policy.scratch_len();
+        let (mut f, mut q) = (vec![0.0f32; nf], vec![0i8; nq]);
+        policy.forward_dyn(obs, action, &mut f, &mut q)?;
+        Ok(())
+    }
+
+    /// Actions for many observations (`obs` row-major, `observations()` per row), returned
+    /// row-major, `actions()` per row.
+    pub fn forward_batch(&self, obs: &[f32]) -> Result<Vec<f32>, PolicyBuildError> {
+        let policy = self.policy()?;
+        let (nf, nq) = policy.scratch_len();
+        let (mut f, mut q) = (vec![0.0f32; nf], vec![0i8; nq]);
+        if obs.len() % self.observations != 0 {
+            return Err(PolicyBuildError::ObservationLength {
+                row: obs.len() / self.observations,
+                expected: self.observations,
+                found: obs.len() % self.observations,
+            });
+        }
+        let rows = obs.len() / self.observations;
+        let mut out = vec![0.0f32; rows * self.actions];
+        for (o, a) in obs
+            .chunks_exact(self.observations)
+            .zip(out.chunks_exact_mut(self.actions))
+        {
+            policy.forward_dyn(o, a, &mut f, &mut q)?;
+        }
+        Ok(out)
+    }
+}
