@@ -3,18 +3,21 @@
 //!
 //! RAM: the actor itself holds only slices into the file; [`Actor2::forward`] keeps the
 //! normalized observation and one buffer per hidden layer on the stack (f32: `4 * (OBS + H1 +
-//! H2)` bytes; int8: `4 * OBS + OBS + H1 + H2` bytes).
+//! H2)` bytes; int8: `4 * OBS + OBS + H1 + H2` bytes; int16x8 and int16: `4 * OBS + 2 * (OBS +
+//! H1 + H2)` bytes).
 
 use super::dense::{ActionScaling, DenseF32, Normalization};
 use super::error::{Dim, PolicyError};
 use super::format::{NumberFormat, Policy};
 use super::quant::DenseQ8;
+use super::quant16::DenseQ16;
 
 /// The kernels of one policy, resolved once at construction.
 #[derive(Clone, Copy, Debug)]
 enum Layers<'a, const N: usize> {
     F32([DenseF32<'a>; N]),
     Int8([DenseQ8<'a>; N]),
+    Q16([DenseQ16<'a>; N]),
 }
 
 /// What every actor holds: normalization, layers, action scaling.
@@ -50,6 +53,9 @@ impl<'a, const N: usize> Net<'a, N> {
         let layers = match policy.format() {
             NumberFormat::F32 => Layers::F32(try_array(|i| policy.dense_f32(i)).ok_or(missing)?),
             NumberFormat::Int8 => Layers::Int8(try_array(|i| policy.dense_q8(i)).ok_or(missing)?),
+            NumberFormat::Int16x8 | NumberFormat::Int16 => {
+                Layers::Q16(try_array(|i| policy.dense_q16(i)).ok_or(missing)?)
+            }
         };
         Ok(Self {
             normalization: policy.normalization(),
@@ -123,6 +129,13 @@ impl<'a, const OBS: usize, const H1: usize, const ACT: usize> Actor1<'a, OBS, H1
                 l1.forward(&q, &mut h1);
                 out.forward_output(&h1, action);
             }
+            Layers::Q16([l1, out]) => {
+                let mut q = [0i16; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i16; H1];
+                l1.forward(&q, &mut h1);
+                out.forward_output(&h1, action);
+            }
         }
         self.net.scaling.apply(action);
     }
@@ -165,6 +178,15 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
                 let mut h1 = [0i8; H1];
                 l1.forward(&q, &mut h1);
                 let mut h2 = [0i8; H2];
+                l2.forward(&h1, &mut h2);
+                out.forward_output(&h2, action);
+            }
+            Layers::Q16([l1, l2, out]) => {
+                let mut q = [0i16; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i16; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i16; H2];
                 l2.forward(&h1, &mut h2);
                 out.forward_output(&h2, action);
             }
@@ -223,20 +245,102 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const H3: usize, co
                 l3.forward(&h2, &mut h3);
                 out.forward_output(&h3, action);
             }
+            Layers::Q16([l1, l2, l3, out]) => {
+                let mut q = [0i16; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i16; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i16; H2];
+                l2.forward(&h1, &mut h2);
+                let mut h3 = [0i16; H3];
+                l3.forward(&h2, &mut h3);
+                out.forward_output(&h3, action);
+            }
         }
         self.net.scaling.apply(action);
     }
 }
 
+/// Caller-provided scratch for [`Policy::forward_dyn`]; each slice needs at least the length
+/// [`Policy::scratch_len`] gives (0 for the slices a format does not use).
+#[derive(Debug)]
+pub struct Scratch<'s> {
+    /// f32 elements: the normalized observation, then (f32 format) two layer buffers.
+    pub f32: &'s mut [f32],
+    /// i8 elements (int8 format): the quantized observation and two layer buffers.
+    pub i8: &'s mut [i8],
+    /// i16 elements (int16x8 and int16 formats): the quantized observation and two layer
+    /// buffers.
+    pub i16: &'s mut [i16],
+}
+
+/// Scratch lengths, in elements, for [`Policy::forward_dyn`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ScratchLen {
+    /// f32 elements.
+    pub f32: usize,
+    /// i8 elements.
+    pub i8: usize,
+    /// i16 elements.
+    pub i16: usize,
+}
+
+/// Runs the hidden layers and the output layer of a fixed-point policy over runtime-sized
+/// buffers: `q` holds the quantized input, `src`/`dst` alternate as layer buffers.
+macro_rules! run_fixed {
+    ($policy:expr, $dense:ident, $x:expr, $action:expr, $scratch:expr, $short:expr) => {{
+        let policy = $policy;
+        let width = policy.max_width();
+        let last = policy.layers().len().saturating_sub(1);
+        let (q, rest) = $scratch
+            .split_at_mut_checked(policy.observations())
+            .ok_or($short)?;
+        let (mut src, rest) = rest.split_at_mut_checked(width).ok_or($short)?;
+        let mut dst = rest.get_mut(..width).ok_or($short)?;
+        for index in 0..=last {
+            let layer = policy.$dense(index).ok_or($short)?;
+            let (inputs, outputs) = (layer.desc().inputs as usize, layer.desc().outputs as usize);
+            if index == 0 {
+                layer.quantize_input($x, q);
+            }
+            let input = if index == 0 {
+                &*q
+            } else {
+                src.get(..inputs).unwrap_or_default()
+            };
+            if index == last {
+                layer.forward_output(input, $action);
+            } else {
+                layer.forward(input, dst.get_mut(..outputs).unwrap_or_default());
+                core::mem::swap(&mut src, &mut dst);
+            }
+        }
+    }};
+}
+
 /// Runtime-sized inference, for callers that know the sizes only at run time (host tools,
 /// simulators). Same kernels and bits as the typed actors.
 impl Policy<'_> {
-    /// Scratch lengths [`Policy::forward_dyn`] needs: `(f32, i8)` elements.
-    pub fn scratch_len(&self) -> (usize, usize) {
+    /// Scratch lengths [`Policy::forward_dyn`] needs.
+    pub fn scratch_len(&self) -> ScratchLen {
         let n = self.observations() + 2 * self.max_width();
+        let obs = self.observations();
         match self.format() {
-            NumberFormat::F32 => (n, 0),
-            NumberFormat::Int8 => (self.observations(), n),
+            NumberFormat::F32 => ScratchLen {
+                f32: n,
+                i8: 0,
+                i16: 0,
+            },
+            NumberFormat::Int8 => ScratchLen {
+                f32: obs,
+                i8: n,
+                i16: 0,
+            },
+            NumberFormat::Int16x8 | NumberFormat::Int16 => ScratchLen {
+                f32: obs,
+                i8: 0,
+                i16: n,
+            },
         }
     }
 
@@ -246,8 +350,7 @@ impl Policy<'_> {
         &self,
         obs: &[f32],
         action: &mut [f32],
-        f32_scratch: &mut [f32],
-        i8_scratch: &mut [i8],
+        scratch: Scratch<'_>,
     ) -> Result<(), PolicyError> {
         let length = |expected: usize, found: usize| {
             if expected == found {
@@ -258,10 +361,11 @@ impl Policy<'_> {
         };
         length(self.observations(), obs.len())?;
         length(self.actions(), action.len())?;
-        let (need_f, need_q) = self.scratch_len();
+        let need = self.scratch_len();
         let short = |expected: usize, found: usize| PolicyError::BufferLength { expected, found };
-        let f_short = short(need_f, f32_scratch.len());
-        let (x, f_rest) = f32_scratch
+        let f_short = short(need.f32, scratch.f32.len());
+        let (x, f_rest) = scratch
+            .f32
             .split_at_mut_checked(self.observations())
             .ok_or(f_short)?;
         self.normalization().apply(obs, x);
@@ -289,31 +393,12 @@ impl Policy<'_> {
                 }
             }
             NumberFormat::Int8 => {
-                let too_short = short(need_q, i8_scratch.len());
-                let (q, q_rest) = i8_scratch
-                    .split_at_mut_checked(self.observations())
-                    .ok_or(too_short)?;
-                let (mut src, rest) = q_rest.split_at_mut_checked(width).ok_or(too_short)?;
-                let mut dst = rest.get_mut(..width).ok_or(too_short)?;
-                for index in 0..=last {
-                    let layer = self.dense_q8(index).ok_or(too_short)?;
-                    let (inputs, outputs) =
-                        (layer.desc().inputs as usize, layer.desc().outputs as usize);
-                    if index == 0 {
-                        layer.quantize_input(x, q);
-                    }
-                    let input: &[i8] = if index == 0 {
-                        q
-                    } else {
-                        src.get(..inputs).unwrap_or_default()
-                    };
-                    if index == last {
-                        layer.forward_output(input, action);
-                    } else {
-                        layer.forward(input, dst.get_mut(..outputs).unwrap_or_default());
-                        core::mem::swap(&mut src, &mut dst);
-                    }
-                }
+                let too_short = short(need.i8, scratch.i8.len());
+                run_fixed!(self, dense_q8, x, action, scratch.i8, too_short);
+            }
+            NumberFormat::Int16x8 | NumberFormat::Int16 => {
+                let too_short = short(need.i16, scratch.i16.len());
+                run_fixed!(self, dense_q16, x, action, scratch.i16, too_short);
             }
         }
         self.action_scaling().apply(action);
@@ -365,6 +450,113 @@ mod tests {
         out[..n].to_vec()
     }
 
+    /// The tiny net in int16x8: inputs and hidden outputs Q3.12, weights as in the int8 file.
+    pub(crate) fn tiny_int16x8_file() -> Vec<u8> {
+        let header = Header::new(NumberFormat::Int16x8, &tiny_layers(), Metadata::EMPTY).unwrap();
+        let mut p = Vec::new();
+        let f32s = |p: &mut Vec<u8>, v: &[f32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let i32s = |p: &mut Vec<u8>, v: &[i32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let i64s = |p: &mut Vec<u8>, v: &[i64]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        f32s(&mut p, &[0.0, 0.0, 1.0, 1.0]);
+        let q0 = LayerQuant {
+            input_scale: 1.0 / 4096.0,
+            input_zero_point: 0,
+            output_scale: 1.0 / 4096.0,
+            output_zero_point: 0,
+        };
+        p.extend(q0.to_le_bytes());
+        p.extend([64u8, 0, 0, 64]); // W0 = I with s_w = 1/64
+        i64s(&mut p, &[0, 0]); // bias
+        i32s(&mut p, &[1 << 30, 1 << 30]); // s_in s_w / s_out = 2^-6
+        i32s(&mut p, &[-5, -5]);
+        let q1 = LayerQuant {
+            output_scale: 1.0 / 32768.0,
+            ..q0
+        };
+        p.extend(q1.to_le_bytes());
+        p.extend([64u8, (-64i8) as u8]); // W1 = [1, -1]
+        i64s(&mut p, &[0]);
+        i32s(&mut p, &[1 << 30]); // s_in s_w / 2^-12 = 2^-6
+        i32s(&mut p, &[-5]);
+        f32s(&mut p, &[1.0, 0.0]);
+        let mut out = [0u8; 256];
+        let n = encode(&header, &p, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    #[test]
+    fn int16x8_actor_computes_the_tiny_net_in_fixed_point() {
+        let file = tiny_int16x8_file();
+        let policy = Policy::decode(&file).unwrap();
+        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+        let mut action = [0.0];
+        actor.forward(&[0.5, 0.25], &mut action);
+        // q = [2048, 1024]; h = [2048, 1024] (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
+        assert_eq!(action[0], 8025.0 / 32768.0);
+        // Negative pre-activations go through ReLU to 0, then tanh(-0.25).
+        actor.forward(&[0.25, 0.5], &mut action);
+        assert_eq!(action[0], -8025.0 / 32768.0);
+        actor.forward(&[-0.5, -0.25], &mut action);
+        assert_eq!(action[0], 0.0);
+    }
+
+    #[test]
+    fn int16x8_quantization_faults_are_rejected_with_their_layer() {
+        let good = tiny_int16x8_file();
+        let header_len = Policy::decode(&good).unwrap().header_len();
+        let layer1 = header_len + 16 + 16 + 4 + 32; // after normalization and layer 0
+        let cases: [(usize, &[u8], u8, QuantFault); 6] = [
+            (
+                header_len + 20,
+                &1i32.to_le_bytes(),
+                0,
+                QuantFault::ZeroPoint,
+            ),
+            (
+                layer1,
+                &(1.0f32 / 16.0).to_bits().to_le_bytes(),
+                1,
+                QuantFault::Chain,
+            ),
+            (
+                layer1 + 8,
+                &(1.0f32 / 256.0).to_bits().to_le_bytes(),
+                1,
+                QuantFault::TanhScale,
+            ),
+            (
+                layer1 + 16 + 2 + 12,
+                &15i32.to_le_bytes(),
+                1,
+                QuantFault::Shift { channel: 0 },
+            ),
+            (
+                layer1 + 16 + 2 + 8,
+                &(-1i32).to_le_bytes(),
+                1,
+                QuantFault::Multiplier { channel: 0 },
+            ),
+            (
+                layer1 + 16 + 2,
+                &((1i64 << 40) + 1).to_le_bytes(),
+                1,
+                QuantFault::Bias { channel: 0 },
+            ),
+        ];
+        for (at, value, layer, fault) in cases {
+            let mut bad = good.clone();
+            bad[at..at + value.len()].copy_from_slice(value);
+            let body = bad.len() - 4;
+            let crc = crate::policy::crc32(&bad[..body]);
+            bad[body..].copy_from_slice(&crc.to_le_bytes());
+            assert_eq!(
+                Policy::decode(&bad).unwrap_err(),
+                PolicyError::Quantization { layer, fault },
+                "{fault:?}"
+            );
+        }
+    }
+
     #[test]
     fn f32_actor_computes_the_tiny_net() {
         let file = tiny_file();
@@ -390,28 +582,47 @@ mod tests {
 
     #[test]
     fn runtime_forward_gives_the_same_bits_as_the_typed_actor() {
-        for file in [tiny_file(), tiny_int8_file()] {
+        for file in [tiny_file(), tiny_int8_file(), tiny_int16x8_file()] {
             let policy = Policy::decode(&file).unwrap();
             let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
-            let (nf, nq) = policy.scratch_len();
-            let (mut f, mut q) = (std::vec![0.0; nf], std::vec![0i8; nq]);
+            let need = policy.scratch_len();
+            let (mut f, mut q, mut w) = (
+                std::vec![0.0; need.f32],
+                std::vec![0i8; need.i8],
+                std::vec![0i16; need.i16],
+            );
+            macro_rules! scratch {
+                () => {
+                    Scratch {
+                        f32: &mut f,
+                        i8: &mut q,
+                        i16: &mut w,
+                    }
+                };
+            }
             for obs in [[1.5f32, 1.0], [-3.0, 0.7], [0.1, -0.2]] {
                 let (mut typed, mut dynamic) = ([0.0f32], [0.0f32]);
                 actor.forward(&obs, &mut typed);
-                policy
-                    .forward_dyn(&obs, &mut dynamic, &mut f, &mut q)
-                    .unwrap();
+                policy.forward_dyn(&obs, &mut dynamic, scratch!()).unwrap();
                 assert_eq!(typed[0].to_bits(), dynamic[0].to_bits());
             }
             assert!(matches!(
-                policy.forward_dyn(&[0.0; 3], &mut [0.0], &mut f, &mut q),
+                policy.forward_dyn(&[0.0; 3], &mut [0.0], scratch!()),
                 Err(PolicyError::BufferLength {
                     expected: 2,
                     found: 3
                 })
             ));
             assert!(matches!(
-                policy.forward_dyn(&[0.0; 2], &mut [0.0], &mut [], &mut []),
+                policy.forward_dyn(
+                    &[0.0; 2],
+                    &mut [0.0],
+                    Scratch {
+                        f32: &mut [],
+                        i8: &mut [],
+                        i16: &mut []
+                    }
+                ),
                 Err(PolicyError::BufferLength { .. })
             ));
         }

@@ -178,23 +178,26 @@ pub enum Section {
 pub enum QuantFault {
     /// A scale is not a positive finite number.
     Scale,
-    /// A zero point is outside `[-128, 127]` (or not 0 where the format fixes it to 0).
+    /// A zero point is outside `[-128, 127]` (or not 0 where the format fixes it to 0: the
+    /// int8 output layer, every int16-activation layer).
     ZeroPoint,
     /// The layer's input quantization differs from the previous layer's output quantization.
     Chain,
-    /// A tanh layer's output scale is not the fixed one (2^-7 hidden, 2^-15 output).
+    /// A tanh layer's output scale is not the fixed one (int8: 2^-7 hidden, 2^-15 output;
+    /// int16 activations: 2^-15).
     TanhScale,
     /// A multiplier is negative.
     Multiplier {
         /// Output channel.
         channel: u32,
     },
-    /// A shift is outside `[-31, 30]`.
+    /// A shift is outside `[-31, 30]` (int8) or `[-31, 14]` (int16 activations).
     Shift {
         /// Output channel.
         channel: u32,
     },
-    /// A bias is outside `[-2^30, 2^30]` (the accumulator could overflow).
+    /// A bias is outside `[-2^30, 2^30]` (int8) or `[-2^40, 2^40]` (int16 activations): the
+    /// accumulator could overflow.
     Bias {
         /// Output channel.
         channel: u32,
@@ -349,8 +352,8 @@ impl fmt::Display for QuantFault {
             ),
             Self::TanhScale => write!(f, "a tanh layer's output scale is not the fixed one"),
             Self::Multiplier { channel } => write!(f, "channel {channel} multiplier is negative"),
-            Self::Shift { channel } => write!(f, "channel {channel} shift is outside [-31, 30]"),
-            Self::Bias { channel } => write!(f, "channel {channel} bias is outside [-2^30, 2^30]"),
+            Self::Shift { channel } => write!(f, "channel {channel} shift is out of range"),
+            Self::Bias { channel } => write!(f, "channel {channel} bias is out of range"),
         }
     }
 }

@@ -15,6 +15,7 @@ use super::dense::{ActionScaling, DenseF32, Normalization};
 use super::error::{HeaderField, NameList, PolicyError, QuantFault, Section};
 use super::le::first_non_finite;
 use super::quant::{DenseQ8, LayerQuant, MAX_BIAS, TANH_HIDDEN_OUTPUT_SCALE, TANH_OUTPUT_SCALE};
+use super::quant16::{DenseQ16, MAX_BIAS_S64, MAX_SHIFT_S64, WeightWidth};
 
 /// The first four bytes of every policy file.
 pub const MAGIC: [u8; 4] = *b"RLFP";
@@ -34,13 +35,31 @@ pub fn crc32(bytes: &[u8]) -> u32 {
     CRC32.checksum(bytes)
 }
 
-/// How the parameters are stored. Wire tag: 0 = `F32`, 1 = `Int8`.
+/// How the parameters are stored. Wire tag: 0 = `F32`, 1 = `Int8`, 2 = `Int16x8`,
+/// 3 = `Int16`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NumberFormat {
     /// IEEE-754 single precision, little-endian.
     F32,
-    /// int8 weights and activations, i32 biases, per-channel Q31 multiplier and shift.
+    /// int8 weights and activations, i32 biases, per-channel Q31 multiplier and shift
+    /// (CMSIS-NN s8).
     Int8,
+    /// int8 weights, int16 activations, i64 biases, per-channel Q31 multiplier and shift
+    /// (CMSIS-NN s16, TFLite 16x8).
+    Int16x8,
+    /// int16 weights and activations, i64 biases, per-channel Q31 multiplier and shift.
+    Int16,
+}
+
+impl NumberFormat {
+    /// The weight width of a format with int16 activations (`None` for `F32` and `Int8`).
+    pub const fn q16_weights(self) -> Option<WeightWidth> {
+        match self {
+            Self::Int16x8 => Some(WeightWidth::I8),
+            Self::Int16 => Some(WeightWidth::I16),
+            Self::F32 | Self::Int8 => None,
+        }
+    }
 }
 
 impl core::fmt::Display for NumberFormat {
@@ -48,6 +67,8 @@ impl core::fmt::Display for NumberFormat {
         f.write_str(match self {
             Self::F32 => "f32",
             Self::Int8 => "int8",
+            Self::Int16x8 => "int16x8",
+            Self::Int16 => "int16",
         })
     }
 }
@@ -98,12 +119,17 @@ impl LayerDesc {
     ///
     /// f32: `4 * outputs * inputs` (weights) `+ 4 * outputs` (bias).
     /// int8: 16 (quantization record) `+ outputs * inputs` (weights) `+ 12 * outputs`
-    /// (bias, multiplier, shift).
+    /// (i32 bias, multiplier, shift).
+    /// int16x8 / int16: 16 `+ w * outputs * inputs` (`w` = 1 or 2 bytes per weight)
+    /// `+ 16 * outputs` (i64 bias, i32 multiplier, i32 shift).
     pub const fn param_bytes(&self, format: NumberFormat) -> u64 {
         let (i, o) = (self.inputs as u64, self.outputs as u64);
+        let record = LayerQuant::BYTES as u64;
         match format {
             NumberFormat::F32 => 4 * (o * i + o),
-            NumberFormat::Int8 => LayerQuant::BYTES as u64 + o * i + 12 * o,
+            NumberFormat::Int8 => record + o * i + 12 * o,
+            NumberFormat::Int16x8 => record + o * i + 16 * o,
+            NumberFormat::Int16 => record + 2 * o * i + 16 * o,
         }
     }
 }
@@ -496,6 +522,27 @@ impl<'a> Policy<'a> {
         ))
     }
 
+    /// Layer `index` of an int16-activation policy (`Int16x8` or `Int16`; `None` for other
+    /// formats or past the last layer).
+    pub fn dense_q16(&self, index: usize) -> Option<DenseQ16<'a>> {
+        let width = self.format().q16_weights()?;
+        let (desc, block) = self.layer_block(index)?;
+        let (quant, rest) = block.split_at_checked(LayerQuant::BYTES)?;
+        let n_weights = width.bytes() * (desc.inputs * desc.outputs) as usize;
+        let (weights, rest) = rest.split_at_checked(n_weights)?;
+        let (bias, rest) = rest.split_at_checked(8 * desc.outputs as usize)?;
+        let (multiplier, shift) = rest.split_at_checked(4 * desc.outputs as usize)?;
+        Some(DenseQ16::new(
+            desc,
+            LayerQuant::from_le_bytes(quant)?,
+            width,
+            weights,
+            bias,
+            multiplier,
+            shift,
+        ))
+    }
+
     /// Checks every parameter value (see [`Policy::decode`]).
     fn check_params(&self) -> Result<(), PolicyError> {
         let n_obs = 4 * self.observations();
@@ -533,6 +580,15 @@ impl<'a> Policy<'a> {
                         found: self.layers().len() as u32,
                     })?;
                     check_quant(&dense, last, previous_output)
+                        .map_err(|fault| PolicyError::Quantization { layer, fault })?;
+                    let q = dense.quant();
+                    previous_output = Some((q.output_scale, q.output_zero_point));
+                }
+                NumberFormat::Int16x8 | NumberFormat::Int16 => {
+                    let dense = self.dense_q16(index).ok_or(PolicyError::LayerCount {
+                        found: self.layers().len() as u32,
+                    })?;
+                    check_quant16(&dense, previous_output)
                         .map_err(|fault| PolicyError::Quantization { layer, fault })?;
                     let q = dense.quant();
                     previous_output = Some((q.output_scale, q.output_zero_point));
@@ -599,6 +655,43 @@ fn check_quant(
             return Err(QuantFault::Multiplier { channel });
         }
         if !(-31..=30).contains(&shift) {
+            return Err(QuantFault::Shift { channel });
+        }
+    }
+    Ok(())
+}
+
+/// Checks an int16-activation layer: positive finite scales, zero points 0, chained to the
+/// previous layer, tanh output Q0.15, and per channel `|bias| <= 2^40`, `multiplier >= 0`,
+/// `shift` in `[-31, 14]`.
+fn check_quant16(
+    layer: &DenseQ16<'_>,
+    previous_output: Option<(f32, i32)>,
+) -> Result<(), QuantFault> {
+    let q = layer.quant();
+    if !positive_finite(q.input_scale) || !positive_finite(q.output_scale) {
+        return Err(QuantFault::Scale);
+    }
+    if q.input_zero_point != 0 || q.output_zero_point != 0 {
+        return Err(QuantFault::ZeroPoint);
+    }
+    let chained =
+        previous_output.is_none_or(|(scale, _)| scale.to_bits() == q.input_scale.to_bits());
+    if !chained {
+        return Err(QuantFault::Chain);
+    }
+    if layer.desc().activation == Activation::Tanh && q.output_scale != TANH_OUTPUT_SCALE {
+        return Err(QuantFault::TanhScale);
+    }
+    for (channel, (bias, multiplier, shift)) in layer.channels().enumerate() {
+        let channel = channel as u32;
+        if !(-MAX_BIAS_S64..=MAX_BIAS_S64).contains(&bias) {
+            return Err(QuantFault::Bias { channel });
+        }
+        if multiplier < 0 {
+            return Err(QuantFault::Multiplier { channel });
+        }
+        if !(-31..=MAX_SHIFT_S64).contains(&shift) {
             return Err(QuantFault::Shift { channel });
         }
     }

@@ -10,6 +10,8 @@
 //!   [`encode`] (used by the host builder).
 //! - [`dense`]: f32 kernels (`libm::tanhf`, documented summation order).
 //! - [`quant`]: int8 kernels with CMSIS-NN's requantization and a table tanh.
+//! - [`quant16`]: int16-activation kernels (int8 or int16 weights, CMSIS-NN's s16
+//!   conventions); int16 weights are the fixed-point format that meets the 1 % bound.
 //! - [`actor`]: [`Actor1`], [`Actor2`], [`Actor3`] (1 to 3 hidden layers), and the
 //!   runtime-sized [`Policy::forward_dyn`].
 //! - [`error`]: the error type, [`PolicyError`].
@@ -20,8 +22,9 @@ pub mod error;
 pub mod format;
 mod le;
 pub mod quant;
+pub mod quant16;
 
-pub use actor::{Actor1, Actor2, Actor3};
+pub use actor::{Actor1, Actor2, Actor3, Scratch, ScratchLen};
 pub use dense::{ActionScaling, DenseF32, Normalization};
 pub use error::{Dim, HeaderField, NameList, PolicyError, QuantFault, Section};
 pub use format::{
@@ -29,3 +32,4 @@ pub use format::{
     Policy, VERSION, crc32, encode,
 };
 pub use quant::{DenseQ8, LayerQuant};
+pub use quant16::{DenseQ16, WeightWidth};

@@ -9,8 +9,8 @@ use rlfc_core::policy::{NumberFormat, Policy, crc32};
 
 use crate::io::{write_atomic, write_json_atomic};
 use crate::policy::{
-    ActorDesc, InitStyle, LoadedPolicy, encode_f32, load, measure_error, quantize, random_actor,
-    random_observations,
+    ActorDesc, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, load, measure_error, quantize,
+    random_actor, random_observations,
 };
 
 /// Arguments of `rlfc policy`.
@@ -26,11 +26,12 @@ pub struct PolicyArgs {
 pub enum PolicyCommand {
     /// Print a file's header, layer sizes, parameter bytes and checksum status.
     Inspect(InspectArgs),
-    /// Quantize an f32 policy file to int8, calibrated on observations; report the error.
+    /// Quantize an f32 policy file to fixed point (int16 by default), calibrated on
+    /// observations; report per-layer scales and the action error.
     Quantize(QuantizeArgs),
     /// Print the actions a policy computes for observations.
     Eval(EvalArgs),
-    /// Action error of one policy against another (e.g. int8 against its f32 original).
+    /// Action error of one policy against another (e.g. int16x8 against its f32 original).
     Compare(CompareArgs),
     /// Write a seeded random actor (fixtures, benchmarks, trying the pipeline untrained).
     Random(RandomArgs),
@@ -76,12 +77,43 @@ pub struct QuantizeArgs {
     /// unless given).
     #[arg(long, value_name = "OBS.csv")]
     pub validate: Option<PathBuf>,
-    /// Where to write the int8 policy file.
+    /// Fixed-point format: int16 (int16 weights and activations), int16x8 (int8 weights,
+    /// int16 activations: half the flash, about twice the 1 % error bound), or int8.
+    #[arg(long, value_enum, default_value_t = FixedFormat::Int16)]
+    pub format: FixedFormat,
+    /// int16x8 / int16: activation ranges are this times the calibration maximum.
+    #[arg(long, default_value_t = 2.0)]
+    pub headroom: f32,
+    /// Round weights with error feedback (GPTQ) on the calibration set instead of to nearest.
+    #[arg(long)]
+    pub error_feedback: bool,
+    /// Where to write the fixed-point policy file.
     #[arg(long)]
     pub out: PathBuf,
     /// Also write the report (per-layer scales, errors) as JSON here.
     #[arg(long, value_name = "REPORT.json")]
     pub report: Option<PathBuf>,
+}
+
+/// The fixed-point formats `rlfc policy quantize` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FixedFormat {
+    /// int8 weights, int16 activations (CMSIS-NN s16).
+    Int16x8,
+    /// int16 weights and activations (twice the weight flash of int16x8): the default.
+    Int16,
+    /// int8 weights and activations (CMSIS-NN s8): smallest, least accurate.
+    Int8,
+}
+
+impl From<FixedFormat> for NumberFormat {
+    fn from(f: FixedFormat) -> Self {
+        match f {
+            FixedFormat::Int16x8 => NumberFormat::Int16x8,
+            FixedFormat::Int16 => NumberFormat::Int16,
+            FixedFormat::Int8 => NumberFormat::Int8,
+        }
+    }
 }
 
 /// Arguments of `rlfc policy eval`.
@@ -188,12 +220,19 @@ pub fn describe(path: &Path, bytes: &[u8]) -> String {
             l.activation,
             l.param_bytes(h.format)
         );
-        if let Some(q) = policy.dense_q8(i) {
-            let qp = q.quant();
+        let quant = policy
+            .dense_q8(i)
+            .map(|q| q.quant())
+            .or_else(|| policy.dense_q16(i).map(|q| q.quant()));
+        if let Some(qp) = quant {
             let _ = writeln!(
                 s,
-                "    int8: input scale {:e} zero {}, output scale {:e} zero {}",
-                qp.input_scale, qp.input_zero_point, qp.output_scale, qp.output_zero_point
+                "    {}: input scale {:e} zero {}, output scale {:e} zero {}",
+                h.format,
+                qp.input_scale,
+                qp.input_zero_point,
+                qp.output_scale,
+                qp.output_zero_point
             );
         }
     }
@@ -313,7 +352,22 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         (None, Some(_)) => Some(random_observations(n_obs, 10_000, args.seed + 1)),
         (None, None) => None,
     };
-    let q = quantize(&desc, &calib)?;
+    let options = QuantizeOptions {
+        format: args.format.into(),
+        headroom: args.headroom,
+        error_feedback: args.error_feedback,
+    };
+    let q = quantize(&desc, &calib, &options)?;
+    println!(
+        "format {}, headroom {}, rounding {}",
+        options.format,
+        options.headroom,
+        if options.error_feedback {
+            "with error feedback"
+        } else {
+            "to nearest"
+        }
+    );
     println!(
         "layer  act       input scale  zero  output scale  zero  weight scales            f32 output range"
     );

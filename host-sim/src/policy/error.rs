@@ -58,7 +58,7 @@ pub enum PolicyBuildError {
     #[error("no calibration observations")]
     NoCalibration,
     /// A quantized bias does not fit the format (a layer's scales are extreme).
-    #[error("layer {layer} channel {channel}: quantized bias {value} exceeds 2^30")]
+    #[error("layer {layer} channel {channel}: quantized bias {value} exceeds the format's range")]
     BiasOverflow {
         /// Layer index.
         layer: usize,
@@ -67,6 +67,19 @@ pub enum PolicyBuildError {
         /// The quantized bias.
         value: i64,
     },
+    /// A requantization ratio is too large for the format (the layer's scales are extreme).
+    #[error("layer {layer} channel {channel}: requantization ratio {ratio:e} is too large")]
+    RatioOverflow {
+        /// Layer index.
+        layer: usize,
+        /// Output channel.
+        channel: usize,
+        /// `s_in * s_w / s_target`.
+        ratio: f64,
+    },
+    /// Quantization to a format that is not fixed point.
+    #[error("{0} is not a fixed-point format (int8, int16x8, int16)")]
+    NotFixedPoint(rlfc_core::policy::NumberFormat),
     /// The operation needs an f32 policy file.
     #[error("this operation needs an f32 policy file, the file is {0}")]
     NotF32(rlfc_core::policy::NumberFormat),

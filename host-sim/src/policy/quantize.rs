@@ -1,6 +1,22 @@
-//! Post-training quantization to the int8 format, calibrated on recorded observations.
+//! Post-training quantization to the fixed-point formats, calibrated on recorded observations.
 //!
-//! Scheme (CMSIS-NN / TFLite int8 conventions, see `rlfc_core::policy::quant`):
+//! Two schemes (see `rlfc_core::policy::quant` and `rlfc_core::policy::quant16`):
+//!
+//! **int16 / int16x8** (the default is int16; int16x8 is CMSIS-NN s16 / TFLite 16x8):
+//! - weights: symmetric per output channel, `s_w[c] = max_i |W[c][i]| / 127` (int16: `/ 32767`);
+//! - activations: symmetric per tensor, zero point 0, `s = headroom * max |value| / 32767` from
+//!   the calibration run (`headroom` keeps unseen observations from saturating: the default 2
+//!   costs one of the 15 bits); hidden tanh outputs are Q0.15;
+//! - bias: `round(b / (s_in s_w[c]))` in i64;
+//! - requantization: `s_in s_w[c] / s_target` as a Q31 multiplier and shift, `s_target` the
+//!   output scale, or 2^-12 for tanh layers;
+//! - last layer: tanh by the Q3.12 -> Q0.15 table, identity/ReLU with
+//!   `s = headroom * max |y| / 2^23`.
+//!
+//! **int8** (CMSIS-NN s8 / TFLite int8; kept for comparison, it misses the 1 % bound):
+//!
+//! Measured errors and the reasons for the default: `docs/policy-format.md`, section 7.
+//!
 //! - weights: symmetric per output channel, `s_w[c] = max_i |W[c][i]| / 127`, codes in
 //!   `[-127, 127]`;
 //! - activations: asymmetric per tensor from the calibration min/max (0 always included),
@@ -13,10 +29,12 @@
 //!   Q3.12 -> Q0.15 table.
 
 use rlfc_core::policy::quant::{TANH_HIDDEN_OUTPUT_SCALE, TANH_INPUT_SCALE, TANH_OUTPUT_SCALE};
-use rlfc_core::policy::{Activation, LayerQuant, NumberFormat, Policy};
+use rlfc_core::policy::quant16::{MAX_BIAS_S64, MAX_SHIFT_S64};
+use rlfc_core::policy::{Activation, LayerQuant, NumberFormat, Policy, WeightWidth};
 use serde::Serialize;
 
 use super::desc::{push_f32s, push_i32s, write_file};
+use super::gptq::{SecondMoment, quantize_rows};
 use super::{ActorDesc, LoadedPolicy, PolicyBuildError, encode_f32};
 
 /// Quantization of one layer, for the report.
@@ -56,6 +74,32 @@ pub struct ErrorStats {
     /// Largest per-action `max |error| / range`, where the range is `2 |action_scale|` for a
     /// tanh output and the observed f32 range otherwise.
     pub max_fraction_of_range: f64,
+}
+
+/// How to quantize.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QuantizeOptions {
+    /// Target format: `Int16` (default: the only one within 1 % of the action range on the
+    /// 29-400-300-6 test actor), `Int16x8` (half the weight flash, about 2 %) or `Int8`.
+    pub format: NumberFormat,
+    /// int16x8 / int16 only: activation ranges are `headroom` times the largest magnitude seen
+    /// in calibration, so that observations beyond the calibration set do not saturate.
+    /// Default 2 (one bit of the 15).
+    pub headroom: f32,
+    /// Round the weights with error feedback on the calibration inputs
+    /// ([`gptq`](super::gptq)) instead of to nearest. Default off: on the random test actors
+    /// it lowers the mean error by about a quarter (int8, int16x8) but not the max.
+    pub error_feedback: bool,
+}
+
+impl Default for QuantizeOptions {
+    fn default() -> Self {
+        Self {
+            format: NumberFormat::Int16,
+            headroom: 2.0,
+            error_feedback: false,
+        }
+    }
 }
 
 /// The result of [`quantize`].
@@ -99,10 +143,25 @@ fn asymmetric(min: f32, max: f32) -> (f32, i32) {
     (scale, zero)
 }
 
-/// Runs the f32 layers over `obs` and returns per layer `(min, max)` of the outputs.
-fn calibrate(policy: &Policy<'_>, obs: &[f32]) -> Vec<(f32, f32)> {
+/// What a calibration run records per layer input (index 0: the normalized observation, `k`:
+/// layer `k - 1`'s output): the value range, and (for error feedback) the second moments of
+/// each layer's input.
+struct Calibration {
+    ranges: Vec<(f32, f32)>,
+    moments: Option<Vec<SecondMoment>>,
+}
+
+/// Runs the f32 layers over `obs`.
+fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
     let n_obs = policy.observations();
     let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); policy.layers().len() + 1];
+    let mut moments = moments.then(|| {
+        policy
+            .layers()
+            .iter()
+            .map(|l| SecondMoment::new(l.inputs as usize))
+            .collect::<Vec<_>>()
+    });
     for o in obs.chunks_exact(n_obs) {
         let mut x = vec![0.0f32; n_obs];
         policy.normalization().apply(o, &mut x);
@@ -111,13 +170,53 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32]) -> Vec<(f32, f32)> {
             let Some(layer) = policy.dense_f32(index) else {
                 break;
             };
+            if let Some(m) = moments.as_mut().and_then(|m| m.get_mut(index)) {
+                m.add(&x);
+            }
             let mut y = vec![0.0f32; layer.desc().outputs as usize];
             layer.forward(&x, &mut y);
             update(range, &y);
             x = y;
         }
     }
-    ranges
+    Calibration { ranges, moments }
+}
+
+/// Per-channel weight scales `max_i |W[c][i]| / max_code` (1 for an all-zero row) and the
+/// codes: plain rounding, or with error feedback when `moment` is given.
+fn layer_codes(
+    layer: &super::DenseLayer,
+    max_code: i32,
+    moment: Option<&SecondMoment>,
+) -> (Vec<i32>, Vec<f32>) {
+    let scales: Vec<f32> = layer
+        .weights
+        .chunks_exact(layer.inputs)
+        .map(|row| {
+            let max_abs = row.iter().fold(0.0f32, |m, w| m.max(w.abs()));
+            if max_abs > 0.0 {
+                max_abs / max_code as f32
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let codes = match moment {
+        Some(h) => quantize_rows(&layer.weights, layer.inputs, &scales, max_code, h),
+        None => {
+            let limit = max_code as f32;
+            layer
+                .weights
+                .chunks_exact(layer.inputs)
+                .zip(&scales)
+                .flat_map(|(row, &s)| {
+                    row.iter()
+                        .map(move |w| (w / s).round().clamp(-limit, limit) as i32)
+                })
+                .collect()
+        }
+    };
+    (codes, scales)
 }
 
 fn update(range: &mut (f32, f32), values: &[f32]) {
@@ -127,10 +226,14 @@ fn update(range: &mut (f32, f32), values: &[f32]) {
     }
 }
 
-/// Quantizes `desc` to an int8 policy file, calibrating activation ranges on `calibration`
-/// (row-major observations, `desc.observations()` per row), and measures the action error on
-/// the same observations.
-pub fn quantize(desc: &ActorDesc, calibration: &[f32]) -> Result<Quantized, PolicyBuildError> {
+/// Quantizes `desc` to a fixed-point policy file in `options.format`, calibrating activation
+/// ranges on `calibration` (row-major observations, `desc.observations()` per row), and
+/// measures the action error on the same observations.
+pub fn quantize(
+    desc: &ActorDesc,
+    calibration: &[f32],
+    options: &QuantizeOptions,
+) -> Result<Quantized, PolicyBuildError> {
     let n_obs = desc.observations();
     check_rows(calibration, n_obs)?;
     if calibration.is_empty() {
@@ -138,7 +241,123 @@ pub fn quantize(desc: &ActorDesc, calibration: &[f32]) -> Result<Quantized, Poli
     }
     let f32_bytes = encode_f32(desc)?;
     let f32_policy = Policy::decode(&f32_bytes)?;
-    let ranges = calibrate(&f32_policy, calibration);
+    let calib = calibrate(&f32_policy, calibration, options.error_feedback);
+    let (params, layers) = match (options.format, options.format.q16_weights()) {
+        (NumberFormat::Int8, _) => int8_params(desc, &calib)?,
+        (_, Some(width)) => q16_params(desc, &calib, width, options.headroom)?,
+        (format, None) => return Err(PolicyBuildError::NotFixedPoint(format)),
+    };
+    let bytes = write_file(desc, options.format, &params)?;
+    let reference = LoadedPolicy::from_bytes(f32_bytes)?;
+    let quantized = LoadedPolicy::from_bytes(bytes.clone())?;
+    let calibration_error = measure_error(&reference, &quantized, calibration)?;
+    Ok(Quantized {
+        bytes,
+        layers,
+        calibration_error,
+    })
+}
+
+/// The int16x8 / int16 parameter block and the per-layer report.
+fn q16_params(
+    desc: &ActorDesc,
+    calib: &Calibration,
+    width: WeightWidth,
+    headroom: f32,
+) -> Result<(Vec<u8>, Vec<LayerScales>), PolicyBuildError> {
+    let ranges = &calib.ranges;
+    let [input_offset, input_scale, action_scale, action_offset] = desc.affine()?;
+    let headroom = if headroom.is_finite() && headroom >= 1.0 {
+        headroom
+    } else {
+        1.0
+    };
+    let symmetric = |(min, max): (f32, f32), codes: f32| {
+        (headroom * min.abs().max(max.abs()) / codes).max(1e-12)
+    };
+    let mut params = Vec::new();
+    push_f32s(&mut params, &input_offset);
+    push_f32s(&mut params, &input_scale);
+    let mut report = Vec::new();
+    let mut s_in = symmetric(ranges[0], 32767.0);
+    let last = desc.layers.len() - 1;
+    for (index, layer) in desc.layers.iter().enumerate() {
+        let (out_min, out_max) = ranges[index + 1];
+        let s_out = match (layer.activation, index == last) {
+            (Activation::Tanh, _) => TANH_OUTPUT_SCALE,
+            (_, false) => symmetric((out_min, out_max), 32767.0),
+            (_, true) => symmetric((out_min, out_max), (1u32 << 23) as f32),
+        };
+        let s_target = if layer.activation == Activation::Tanh {
+            TANH_INPUT_SCALE
+        } else {
+            s_out
+        };
+        let quant = LayerQuant {
+            input_scale: s_in,
+            input_zero_point: 0,
+            output_scale: s_out,
+            output_zero_point: 0,
+        };
+        params.extend_from_slice(&quant.to_le_bytes());
+        let (mut bias, mut multiplier, mut shift) = (Vec::new(), Vec::new(), Vec::new());
+        let moment = calib.moments.as_ref().and_then(|m| m.get(index));
+        let (codes, weight_scales) = layer_codes(layer, width.max_code(), moment);
+        match width {
+            WeightWidth::I8 => params.extend(codes.iter().map(|&q| q as i8 as u8)),
+            WeightWidth::I16 => params.extend(codes.iter().flat_map(|&q| (q as i16).to_le_bytes())),
+        }
+        for (c, &s_w) in weight_scales.iter().enumerate() {
+            let acc_scale = f64::from(s_in) * f64::from(s_w);
+            let b = (f64::from(layer.bias[c]) / acc_scale).round();
+            if b.is_nan() || b.abs() > MAX_BIAS_S64 as f64 {
+                return Err(PolicyBuildError::BiasOverflow {
+                    layer: index,
+                    channel: c,
+                    value: b as i64,
+                });
+            }
+            bias.push(b as i64);
+            let ratio = acc_scale / f64::from(s_target);
+            let (m, s) = quantize_multiplier(ratio);
+            if s > MAX_SHIFT_S64 {
+                return Err(PolicyBuildError::RatioOverflow {
+                    layer: index,
+                    channel: c,
+                    ratio,
+                });
+            }
+            multiplier.push(m);
+            shift.push(s);
+        }
+        params.extend(bias.iter().flat_map(|b| b.to_le_bytes()));
+        push_i32s(&mut params, &multiplier);
+        push_i32s(&mut params, &shift);
+        report.push(LayerScales {
+            layer: index,
+            activation: layer.activation.to_string(),
+            input_scale: s_in,
+            input_zero_point: 0,
+            output_scale: s_out,
+            output_zero_point: 0,
+            weight_scale_min: weight_scales.iter().copied().fold(f32::INFINITY, f32::min),
+            weight_scale_max: weight_scales.iter().copied().fold(0.0, f32::max),
+            output_min: out_min,
+            output_max: out_max,
+        });
+        s_in = s_out;
+    }
+    push_f32s(&mut params, &action_scale);
+    push_f32s(&mut params, &action_offset);
+    Ok((params, report))
+}
+
+/// The int8 parameter block and the per-layer report.
+fn int8_params(
+    desc: &ActorDesc,
+    calib: &Calibration,
+) -> Result<(Vec<u8>, Vec<LayerScales>), PolicyBuildError> {
+    let ranges = &calib.ranges;
     let [input_offset, input_scale, action_scale, action_offset] = desc.affine()?;
 
     let mut params = Vec::new();
@@ -167,17 +386,14 @@ pub fn quantize(desc: &ActorDesc, calibration: &[f32]) -> Result<Quantized, Poli
             output_zero_point: z_out,
         };
         params.extend_from_slice(&quant.to_le_bytes());
-        let mut codes = Vec::with_capacity(layer.weights.len());
         let (mut bias, mut multiplier, mut shift) = (Vec::new(), Vec::new(), Vec::new());
-        let mut weight_scales = Vec::new();
-        for (c, row) in layer.weights.chunks_exact(layer.inputs).enumerate() {
-            let max_abs = row.iter().fold(0.0f32, |m, w| m.max(w.abs()));
-            let s_w = if max_abs > 0.0 { max_abs / 127.0 } else { 1.0 };
-            weight_scales.push(s_w);
-            let row_codes: Vec<i8> = row
-                .iter()
-                .map(|w| (w / s_w).round().clamp(-127.0, 127.0) as i8)
-                .collect();
+        let moment = calib.moments.as_ref().and_then(|m| m.get(index));
+        let (codes, weight_scales) = layer_codes(layer, 127, moment);
+        for (c, (&s_w, row_codes)) in weight_scales
+            .iter()
+            .zip(codes.chunks_exact(layer.inputs))
+            .enumerate()
+        {
             let code_sum: i64 = row_codes.iter().map(|&q| i64::from(q)).sum();
             let acc_scale = f64::from(s_in) * f64::from(s_w);
             let b =
@@ -193,9 +409,8 @@ pub fn quantize(desc: &ActorDesc, calibration: &[f32]) -> Result<Quantized, Poli
             let (m, s) = quantize_multiplier(acc_scale / f64::from(s_target));
             multiplier.push(m);
             shift.push(s);
-            codes.extend(row_codes);
         }
-        params.extend(codes.iter().map(|&q| q as u8));
+        params.extend(codes.iter().map(|&q| q as i8 as u8));
         push_i32s(&mut params, &bias);
         push_i32s(&mut params, &multiplier);
         push_i32s(&mut params, &shift);
@@ -215,15 +430,7 @@ pub fn quantize(desc: &ActorDesc, calibration: &[f32]) -> Result<Quantized, Poli
     }
     push_f32s(&mut params, &action_scale);
     push_f32s(&mut params, &action_offset);
-    let bytes = write_file(desc, NumberFormat::Int8, &params)?;
-    let reference = LoadedPolicy::from_bytes(f32_bytes)?;
-    let quantized = LoadedPolicy::from_bytes(bytes.clone())?;
-    let calibration_error = measure_error(&reference, &quantized, calibration)?;
-    Ok(Quantized {
-        bytes,
-        layers: report,
-        calibration_error,
-    })
+    Ok((params, report))
 }
 
 fn check_rows(obs: &[f32], n_obs: usize) -> Result<(), PolicyBuildError> {

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use rlfc_core::policy::{NumberFormat, Policy};
+use rlfc_core::policy::{NumberFormat, Policy, Scratch};
 
 use super::PolicyBuildError;
 
@@ -67,9 +67,8 @@ impl LoadedPolicy {
     /// Computes the action for one observation.
     pub fn forward(&self, obs: &[f32], action: &mut [f32]) -> Result<(), PolicyBuildError> {
         let policy = self.policy()?;
-        let (nf, nq) = policy.scratch_len();
-        let (mut f, mut q) = (vec![0.0f32; nf], vec![0i8; nq]);
-        policy.forward_dyn(obs, action, &mut f, &mut q)?;
+        let mut buffers = Buffers::new(&policy);
+        policy.forward_dyn(obs, action, buffers.scratch())?;
         Ok(())
     }
 
@@ -77,8 +76,7 @@ impl LoadedPolicy {
     /// row-major, `actions()` per row.
     pub fn forward_batch(&self, obs: &[f32]) -> Result<Vec<f32>, PolicyBuildError> {
         let policy = self.policy()?;
-        let (nf, nq) = policy.scratch_len();
-        let (mut f, mut q) = (vec![0.0f32; nf], vec![0i8; nq]);
+        let mut buffers = Buffers::new(&policy);
         if obs.len() % self.observations != 0 {
             return Err(PolicyBuildError::ObservationLength {
                 row: obs.len() / self.observations,
@@ -92,8 +90,34 @@ impl LoadedPolicy {
             .chunks_exact(self.observations)
             .zip(out.chunks_exact_mut(self.actions))
         {
-            policy.forward_dyn(o, a, &mut f, &mut q)?;
+            policy.forward_dyn(o, a, buffers.scratch())?;
         }
         Ok(out)
+    }
+}
+
+/// Owned scratch buffers for [`Policy::forward_dyn`].
+struct Buffers {
+    f32: Vec<f32>,
+    i8: Vec<i8>,
+    i16: Vec<i16>,
+}
+
+impl Buffers {
+    fn new(policy: &Policy<'_>) -> Self {
+        let need = policy.scratch_len();
+        Self {
+            f32: vec![0.0; need.f32],
+            i8: vec![0; need.i8],
+            i16: vec![0; need.i16],
+        }
+    }
+
+    fn scratch(&mut self) -> Scratch<'_> {
+        Scratch {
+            f32: &mut self.f32,
+            i8: &mut self.i8,
+            i16: &mut self.i16,
+        }
     }
 }

@@ -1,0 +1,95 @@
+//! Accuracy of the device kernels: f32 against an f64 reference forward pass, and the
+//! fixed-point formats against f32 over 10,000 held-out observations (the issue's bound:
+//! max absolute error <= 1 % of the action range).
+
+use rlfc_core::policy::NumberFormat;
+use rlfc_host_sim::policy::{
+    ActorDesc, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, measure_error, quantize,
+    random_actor, random_observations,
+};
+
+/// MATLAB's actor shape with weights scaled like a trained net, actions scaled by 2.
+fn matlab_actor() -> ActorDesc {
+    let mut desc = random_actor(&[29, 400, 300, 6], InitStyle::Trained, 11);
+    desc.action_scale = vec![2.0; 6];
+    desc.input_offset = (0..29).map(|i| 0.1 * i as f32).collect();
+    desc.input_scale = (0..29).map(|i| 1.0 / (1.0 + 0.05 * i as f32)).collect();
+    desc
+}
+
+/// Observations in raw units: standard normal around the normalization offsets.
+fn observations(desc: &ActorDesc, rows: usize, seed: u64) -> Vec<f32> {
+    let n = desc.observations();
+    let mut obs = random_observations(n, rows, seed);
+    for row in obs.chunks_exact_mut(n) {
+        for ((o, off), scale) in row
+            .iter_mut()
+            .zip(&desc.input_offset)
+            .zip(&desc.input_scale)
+        {
+            *o = *o / scale + off;
+        }
+    }
+    obs
+}
+
+#[test]
+fn f32_inference_matches_the_f64_reference_to_1e_5_relative() {
+    for sizes in [[29, 400, 300, 6], [29, 64, 64, 6]] {
+        let mut desc = random_actor(&sizes, InitStyle::Trained, 5);
+        desc.action_scale = vec![2.0; 6];
+        let policy = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
+        let obs = random_observations(29, 1000, 6);
+        let actions = policy.forward_batch(&obs).unwrap();
+        // Norm-wise relative error per observation: max_j |a32 - a64| / max_j |a64|.
+        let (mut worst, mut worst_abs) = (0.0f64, 0.0f64);
+        for (o, a) in obs.chunks_exact(29).zip(actions.chunks_exact(6)) {
+            let want = desc.forward_f64(o);
+            let norm = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let diff = a
+                .iter()
+                .zip(&want)
+                .fold(0.0f64, |m, (&got, w)| m.max((f64::from(got) - w).abs()));
+            worst = worst.max(diff / norm);
+            worst_abs = worst_abs.max(diff);
+        }
+        println!(
+            "{sizes:?}: f32 vs f64 over 1000 observations: max norm-wise relative error \
+             {worst:.3e}, max absolute error {worst_abs:.3e}"
+        );
+        assert!(worst <= 1e-5, "{sizes:?}: {worst:e}");
+        assert!(worst > 0.0, "the f64 reference is not independent");
+    }
+}
+
+#[test]
+fn int16_stays_within_1_percent_of_the_action_range_on_10000_observations() {
+    let desc = matlab_actor();
+    let calibration = observations(&desc, 2000, 21);
+    let validation = observations(&desc, 10_000, 22);
+    let reference = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
+    // int16: the issue's bound (1 % of the action range). int16x8 misses it (about 2 %, from
+    // the int8 weights); its bound here only guards against regressions.
+    for (format, bound) in [(NumberFormat::Int16, 0.01), (NumberFormat::Int16x8, 0.03)] {
+        let options = QuantizeOptions {
+            format,
+            ..QuantizeOptions::default()
+        };
+        let q = quantize(&desc, &calibration, &options).unwrap();
+        let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
+        let e = measure_error(&reference, &candidate, &validation).unwrap();
+        println!(
+            "{format}: {} observations, max {:.3e} mean {:.3e} = {:.3} % of the range",
+            e.samples,
+            e.max_abs,
+            e.mean_abs,
+            100.0 * e.max_fraction_of_range
+        );
+        assert_eq!(e.samples, 10_000);
+        assert!(e.max_fraction_of_range <= bound, "{format}: {e:?}");
+        assert!(
+            e.max_abs > 0.0,
+            "{format}: identical to f32, the test is not measuring"
+        );
+    }
+}
