@@ -6,18 +6,27 @@
 //! - [`board`]: the board's sensors, actuators and timing ([`BoardConfig`]).
 //! - [`faults`]: faults on demand ([`FaultConfig`]) and their counts.
 //! - [`device`]: the controller end of the link ([`Device`]): in process ([`SimDevice`]).
+//! - [`mdp`]: online Q-learning of the homework MDP on the device ([`run_mdp`]).
+//! - [`qemu`]: the Cortex-M4F firmware under QEMU ([`QemuDevice`]), its build and its memory.
 //! - [`session`]: a HIL session ([`run_control`]) and the host reference ([`run_direct`]).
 
 pub mod board;
 pub mod device;
 pub mod faults;
+pub mod mdp;
 pub mod plant;
+pub mod qemu;
 pub mod session;
 
 pub use board::{ActuatorConfig, BoardConfig, BoardConfigError, SensorConfig, TimingConfig};
 pub use device::{Device, DeviceError, SimClock, SimDevice, Timed};
 pub use faults::{FaultConfig, FaultCounts, FaultSpecError, StuckActuator};
+pub use mdp::{MdpHilOptions, MdpHilReport, run_mdp};
 pub use plant::{Channel, DEFAULT_FULL_SCALE, Plant, PlantError, PlantStep};
+pub use qemu::{
+    ElfMemory, FirmwareError, FirmwareKind, QemuDevice, QemuOptions, build_firmware, elf_memory,
+    qemu_available,
+};
 pub use session::{
     DirectEpisode, EpisodeReport, HilError, HilOptions, HilReport, accumulate, run_control,
     run_direct,

@@ -5,10 +5,13 @@
 //!
 //! - [`ControlFirmware`]: a policy in the [`crate::control::ControlLoop`], driven by
 //!   observation and tick frames.
+//! - [`MdpFirmware`]: online tabular Q-learning of a finite MDP from (state, reward) frames.
 
 mod control;
+mod mdp;
 
 pub use control::ControlFirmware;
+pub use mdp::{MdpFirmware, online_options};
 
 use crate::control::{Clock, Serial};
 use crate::link::{MAX_FRAME, Message, ServiceStats, encode_frame};

@@ -1,0 +1,342 @@
+//! The Cortex-M4F firmware (firmware-sim/qemu) under `qemu-system-arm -machine mps2-an386`:
+//! building it ([`build_firmware`]), running it as a [`Device`] whose UART0 is this process's
+//! pipe to QEMU ([`QemuDevice`]), and reading its static flash and RAM from the ELF
+//! ([`elf_memory`]).
+//!
+//! QEMU runs with `-icount shift=N`: every instruction advances virtual time by 2^N ns, so the
+//! device's clock (SysTick at 25 MHz) measures instructions: [`QemuDevice::instructions`].
+
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::device::{Device, DeviceError};
+
+/// Which firmware to build.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum FirmwareKind {
+    /// The control loop with this policy file embedded in flash.
+    Control(PathBuf),
+    /// The online Q-learner of the homework MDP.
+    Mdp,
+}
+
+/// Building or inspecting the firmware failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FirmwareError {
+    /// The build script could not be started.
+    #[error("could not run {script}: {source}")]
+    Spawn {
+        /// The script.
+        script: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The build failed.
+    #[error("building the firmware failed ({status}):\n{stderr}")]
+    Build {
+        /// Exit status.
+        status: String,
+        /// What the build printed.
+        stderr: String,
+    },
+    /// The ELF could not be read or is not a 32-bit little-endian ELF.
+    #[error("ELF {path}: {reason}")]
+    Elf {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The repository's root (the firmware's sources live there).
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}
+
+/// Builds the firmware with scripts/build-firmware.sh (either cross route, see
+/// docs/firmware.md) and returns the ELF's path.
+pub fn build_firmware(kind: &FirmwareKind) -> Result<PathBuf, FirmwareError> {
+    let script = repo_root().join("scripts/build-firmware.sh");
+    let mut command = Command::new("bash");
+    command.arg(&script);
+    match kind {
+        FirmwareKind::Control(policy) => command.arg("control").arg(policy),
+        FirmwareKind::Mdp => command.arg("mdp"),
+    };
+    let output = command.output().map_err(|source| FirmwareError::Spawn {
+        script: script.display().to_string(),
+        source,
+    })?;
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    if !output.status.success() {
+        return Err(FirmwareError::Build {
+            status: output.status.to_string(),
+            stderr,
+        });
+    }
+    let path = String::from_utf8_lossy(&output.stdout).trim().to_string();
+    Ok(PathBuf::from(path))
+}
+
+/// Static memory of a firmware image, bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct ElfMemory {
+    /// Flash: every loaded section with contents (vector table, code, constants, the policy,
+    /// the initial values of `.data`).
+    pub flash: u64,
+    /// RAM taken by statics (`.data`, `.bss`, `.uninit`); the stack uses the rest.
+    pub ram_static: u64,
+    /// RAM the image is linked for (the stack starts at its top).
+    pub ram_total: u64,
+}
+
+const SHF_ALLOC: u32 = 2;
+const SHT_NOBITS: u32 = 8;
+const RAM_START: u32 = 0x2000_0000;
+/// The RAM size in firmware-sim/qemu/memory.x.
+pub const RAM_LINKED: u64 = 64 * 1024;
+
+/// Reads the section table of a 32-bit little-endian ELF and adds up flash and RAM.
+pub fn elf_memory(path: &Path) -> Result<ElfMemory, FirmwareError> {
+    let bad = |reason: &str| FirmwareError::Elf {
+        path: path.display().to_string(),
+        reason: reason.to_string(),
+    };
+    let bytes = std::fs::read(path).map_err(|e| bad(&e.to_string()))?;
+    if bytes.get(..6) != Some(&[0x7f, b'E', b'L', b'F', 1, 1]) {
+        return Err(bad("not a 32-bit little-endian ELF"));
+    }
+    let u32_at = |at: usize| {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .ok_or_else(|| bad("truncated"))
+    };
+    let u16_at = |at: usize| {
+        bytes
+            .get(at..at + 2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+            .ok_or_else(|| bad("truncated"))
+    };
+    let shoff = u32_at(0x20)? as usize;
+    let shentsize = usize::from(u16_at(0x2E)?);
+    let shnum = usize::from(u16_at(0x30)?);
+    let mut memory = ElfMemory {
+        ram_total: RAM_LINKED,
+        ..ElfMemory::default()
+    };
+    for i in 0..shnum {
+        let at = shoff + i * shentsize;
+        let (kind, flags, addr, size) = (
+            u32_at(at + 4)?,
+            u32_at(at + 8)?,
+            u32_at(at + 12)?,
+            u64::from(u32_at(at + 20)?),
+        );
+        if flags & SHF_ALLOC == 0 {
+            continue;
+        }
+        if kind != SHT_NOBITS {
+            memory.flash += size;
+        }
+        if addr >= RAM_START {
+            memory.ram_static += size;
+        }
+    }
+    Ok(memory)
+}
+
+/// How to run QEMU.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct QemuOptions {
+    /// The emulator.
+    pub program: PathBuf,
+    /// `-icount shift=N`: 2^N ns of virtual time per instruction. Default 3 (125 M
+    /// instructions per second, a slow Cortex-M4F).
+    pub icount_shift: u8,
+    /// How long the host waits for an answer, wall-clock.
+    pub timeout: Duration,
+}
+
+impl Default for QemuOptions {
+    fn default() -> Self {
+        Self {
+            program: PathBuf::from("qemu-system-arm"),
+            icount_shift: 3,
+            timeout: Duration::from_secs(30),
+        }
+    }
+}
+
+/// Whether `qemu-system-arm` can be run here.
+pub fn qemu_available(options: &QemuOptions) -> bool {
+    Command::new(&options.program)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// The firmware running under QEMU, its UART0 on QEMU's stdin and stdout.
+pub struct QemuDevice {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    bytes: Receiver<Vec<u8>>,
+    buffer: VecDeque<u8>,
+    sent: usize,
+    semihosting: tempfile::NamedTempFile,
+    options: QemuOptions,
+    elf: PathBuf,
+}
+
+impl QemuDevice {
+    /// Starts QEMU on `elf`.
+    pub fn spawn(elf: &Path, options: &QemuOptions) -> Result<Self, DeviceError> {
+        let semihosting = tempfile::NamedTempFile::new()?;
+        let mut child = Command::new(&options.program)
+            .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nodefaults"])
+            .args(["-display", "none", "-monitor", "none"])
+            .arg("-icount")
+            .arg(format!("shift={}", options.icount_shift))
+            .arg("-chardev")
+            .arg(format!(
+                "file,id=semi,path={}",
+                semihosting.path().display()
+            ))
+            .args([
+                "-semihosting-config",
+                "enable=on,target=native,chardev=semi",
+            ])
+            .args([
+                "-chardev",
+                "stdio,id=uart,signal=off",
+                "-serial",
+                "chardev:uart",
+            ])
+            .arg("-kernel")
+            .arg(elf)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()?;
+        let stdin = child.stdin.take();
+        let mut stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| std::io::Error::other("QEMU's stdout is not piped"))?;
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            let mut chunk = [0u8; 4096];
+            while let Ok(n) = stdout.read(&mut chunk) {
+                if n == 0 || tx.send(chunk[..n].to_vec()).is_err() {
+                    break;
+                }
+            }
+        });
+        Ok(Self {
+            child,
+            stdin,
+            bytes: rx,
+            buffer: VecDeque::new(),
+            sent: 0,
+            semihosting,
+            options: options.clone(),
+            elf: elf.to_path_buf(),
+        })
+    }
+
+    /// Instructions executed in `ticks` of a `clock_hz` device clock: virtual time over the
+    /// 2^shift ns each instruction takes.
+    pub fn instructions(&self, ticks: u64, clock_hz: u32) -> f64 {
+        let ns = ticks as f64 * 1e9 / f64::from(clock_hz.max(1));
+        ns / f64::from(1u32 << self.options.icount_shift)
+    }
+
+    /// The ELF it runs.
+    pub fn elf(&self) -> &Path {
+        &self.elf
+    }
+
+    fn exited(&mut self) -> DeviceError {
+        let _ = self.child.kill();
+        let status = self
+            .child
+            .wait()
+            .map_or_else(|e| e.to_string(), |s| s.to_string());
+        let mut stderr = String::new();
+        if let Some(mut e) = self.child.stderr.take() {
+            let _ = e.read_to_string(&mut stderr);
+        }
+        let semihosting = std::fs::read_to_string(self.semihosting.path()).unwrap_or_default();
+        DeviceError::Exited {
+            status,
+            stderr: format!("{}{}", stderr.trim(), semihosting.trim()),
+        }
+    }
+}
+
+impl Device for QemuDevice {
+    fn describe(&self) -> String {
+        format!(
+            "QEMU mps2-an386 (Cortex-M4F), -icount shift={}, {}",
+            self.options.icount_shift,
+            self.elf.display()
+        )
+    }
+
+    fn send(&mut self, bytes: &[u8]) -> Result<(), DeviceError> {
+        let Some(stdin) = self.stdin.as_mut() else {
+            return Err(self.exited());
+        };
+        if stdin.write_all(bytes).and_then(|()| stdin.flush()).is_err() {
+            return Err(self.exited());
+        }
+        self.sent += bytes.len();
+        Ok(())
+    }
+
+    fn recv_frame(&mut self) -> Result<Vec<u8>, DeviceError> {
+        let deadline = Instant::now() + self.options.timeout;
+        loop {
+            while self.buffer.front() == Some(&0) {
+                self.buffer.pop_front();
+            }
+            if let Some(end) = self.buffer.iter().position(|&b| b == 0) {
+                let mut frame = Vec::with_capacity(end + 2);
+                frame.push(0);
+                frame.extend(self.buffer.drain(..=end));
+                self.sent = 0;
+                return Ok(frame);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.bytes.recv_timeout(left) {
+                Ok(chunk) => self.buffer.extend(chunk),
+                Err(RecvTimeoutError::Timeout) => {
+                    return Err(DeviceError::Timeout {
+                        seconds: self.options.timeout.as_secs_f32(),
+                    });
+                }
+                Err(RecvTimeoutError::Disconnected) => return Err(self.exited()),
+            }
+        }
+    }
+}
+
+impl Drop for QemuDevice {
+    fn drop(&mut self) {
+        drop(self.stdin.take());
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

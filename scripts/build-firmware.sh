@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Builds rlfc's Cortex-M4F firmware for QEMU's mps2-an386 and prints the path of the ELF.
+#   scripts/build-firmware.sh mdp                 the online Q-learner (homework MDP)
+#   scripts/build-firmware.sh control POLICY      the control loop with POLICY in flash
+# Messages go to stderr; stdout is only the ELF's path. Used by `rlfc hil --qemu` and the QEMU
+# tests. See docs/firmware.md.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+source "$root/scripts/thumb-env.sh" >&2
+what="${1:-}"
+case "$what" in
+  mdp) bin=rlfc-mdp; unset RLFC_POLICY ;;
+  control)
+    [ -n "${2:-}" ] || { echo "build-firmware: control needs a policy file" >&2; exit 2; }
+    [ -f "$2" ] || { echo "build-firmware: no policy file $2" >&2; exit 2; }
+    bin=rlfc-control
+    RLFC_POLICY="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"
+    export RLFC_POLICY ;;
+  *) echo "usage: $0 mdp | control POLICY" >&2; exit 2 ;;
+esac
+target_dir="${RLFC_FIRMWARE_TARGET_DIR:-$root/target/qemu-$THUMB_ROUTE}"
+cd "$root/firmware-sim/qemu"
+"${THUMB_CARGO[@]}" build --release --quiet --bin "$bin" "${THUMB_FLAGS[@]}" \
+  --target-dir "$target_dir" >&2
+echo "$target_dir/$THUMB_TARGET/release/$bin"
