@@ -19,7 +19,19 @@ case "$what" in
   *) echo "usage: $0 mdp | control POLICY" >&2; exit 2 ;;
 esac
 target_dir="${RLFC_FIRMWARE_TARGET_DIR:-$root/target/qemu-$THUMB_ROUTE}"
+mkdir -p "$target_dir/images"
+# One build at a time: the control image is rebuilt per policy, and each build's ELF is copied
+# to a name of its own (by policy hash) before the next build may overwrite it.
+exec 9>"$target_dir/images/.lock"
+flock 9
+if [ "$bin" = rlfc-control ]; then
+  image="$target_dir/images/$bin-$(sha256sum "$RLFC_POLICY" | cut -c1-16).elf"
+else
+  image="$target_dir/images/$bin.elf"
+fi
 cd "$root/firmware-sim/qemu"
 "${THUMB_CARGO[@]}" build --release --quiet --bin "$bin" "${THUMB_FLAGS[@]}" \
   --target-dir "$target_dir" >&2
-echo "$target_dir/$THUMB_TARGET/release/$bin"
+cp "$target_dir/$THUMB_TARGET/release/$bin" "$image.tmp"
+mv "$image.tmp" "$image"
+echo "$image"

@@ -1,5 +1,10 @@
-//! Puts memory.x on the linker's path.
+//! Puts memory.x on the linker's path and, for the control firmware, embeds the policy file
+//! named by `RLFC_POLICY`: its bytes go to flash and its layer sizes become the actor's const
+//! generics (`$OUT_DIR/policy.rs`, included by src/bin/control.rs).
+use std::fmt::Write as _;
 use std::path::PathBuf;
+
+use rlfc_core::policy::{NumberFormat, Policy};
 
 fn main() {
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
@@ -7,4 +12,66 @@ fn main() {
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed=RLFC_POLICY");
+    std::fs::write(out.join("policy.rs"), policy_source(&out)).expect("OUT_DIR is writable");
+}
+
+/// The generated module: the policy's bytes, sizes and actor type, or a compile error that
+/// says what is missing (only the control binary includes it).
+fn policy_source(out: &std::path::Path) -> String {
+    let Some(path) = std::env::var_os("RLFC_POLICY") else {
+        return "compile_error!(\"set RLFC_POLICY to a policy file to build the control \
+                firmware (scripts/build-firmware.sh control FILE)\");"
+            .into();
+    };
+    let path = PathBuf::from(path);
+    println!("cargo:rerun-if-changed={}", path.display());
+    let fail = |reason: String| {
+        format!(
+            "compile_error!({:?});",
+            format!("RLFC_POLICY={}: {reason}", path.display())
+        )
+    };
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) => return fail(e.to_string()),
+    };
+    let policy = match Policy::decode(&bytes) {
+        Ok(p) => p,
+        Err(e) => return fail(format!("not a valid policy file: {e}")),
+    };
+    let hidden: Vec<usize> = policy.layers()[..policy.layers().len() - 1]
+        .iter()
+        .map(|l| l.outputs as usize)
+        .collect();
+    let (obs, act) = (policy.observations(), policy.actions());
+    let mut dims = format!("{obs}");
+    for h in &hidden {
+        let _ = write!(dims, ", {h}");
+    }
+    let _ = write!(dims, ", {act}");
+    let actor = match hidden.len() {
+        1 => "Actor1",
+        2 => "Actor2",
+        3 => "Actor3",
+        n => return fail(format!("{n} hidden layers; the firmware takes 1 to 3")),
+    };
+    let copy = out.join("policy.rlfp");
+    if let Err(e) = std::fs::write(&copy, &bytes) {
+        return fail(e.to_string());
+    }
+    let fixed = policy.format() != NumberFormat::F32;
+    format!(
+        "/// The policy file, in flash.\n\
+         pub static POLICY: [u8; {len}] = *include_bytes!({copy:?});\n\
+         /// Observation elements.\n\
+         pub const OBS: usize = {obs};\n\
+         /// Action elements.\n\
+         pub const ACT: usize = {act};\n\
+         /// The policy computes in fixed point (int8 or int16).\n\
+         pub const FIXED_POINT: bool = {fixed};\n\
+         /// The actor of the policy's architecture.\n\
+         pub type Actor = rlfc_core::policy::{actor}<'static, {dims}>;\n",
+        len = bytes.len(),
+    )
 }

@@ -7,6 +7,8 @@
 //! - [`faults`]: faults on demand ([`FaultConfig`]) and their counts.
 //! - [`device`]: the controller end of the link ([`Device`]): in process ([`SimDevice`]).
 //! - [`mdp`]: online Q-learning of the homework MDP on the device ([`run_mdp`]).
+//! - [`plants`]: small plants without physics ([`plants::Cart`], [`plants::NoisePlant`]).
+//! - [`policy`]: a policy file as the host-native board's controller ([`PolicyController`]).
 //! - [`qemu`]: the Cortex-M4F firmware under QEMU ([`QemuDevice`]), its build and its memory.
 //! - [`session`]: a HIL session ([`run_control`]) and the host reference ([`run_direct`]).
 
@@ -15,6 +17,8 @@ pub mod device;
 pub mod faults;
 pub mod mdp;
 pub mod plant;
+pub mod plants;
+pub mod policy;
 pub mod qemu;
 pub mod session;
 
@@ -23,6 +27,7 @@ pub use device::{Device, DeviceError, SimClock, SimDevice, Timed};
 pub use faults::{FaultConfig, FaultCounts, FaultSpecError, StuckActuator};
 pub use mdp::{MdpHilOptions, MdpHilReport, run_mdp};
 pub use plant::{Channel, DEFAULT_FULL_SCALE, Plant, PlantError, PlantStep};
+pub use policy::{PolicyController, PolicyControllerError};
 pub use qemu::{
     ElfMemory, FirmwareError, FirmwareKind, QemuDevice, QemuOptions, build_firmware, elf_memory,
     qemu_available,

@@ -1,0 +1,36 @@
+//! The control firmware: rlfc-core's control loop around the actor of the policy file embedded
+//! in flash at build time (`RLFC_POLICY`), driven by observation and tick frames on UART0.
+#![no_std]
+#![no_main]
+
+use rlfc_core::control::Controller;
+use rlfc_core::firmware::ControlFirmware;
+use rlfc_core::policy::Policy;
+
+mod policy {
+    include!(concat!(env!("OUT_DIR"), "/policy.rs"));
+}
+use policy::{ACT, Actor, FIXED_POINT, OBS, POLICY};
+
+/// The actor as the control loop's controller: weights read in place from flash.
+struct Net(Actor);
+
+impl Controller<OBS, ACT> for Net {
+    fn act(&mut self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
+        self.0.forward(obs, action);
+    }
+}
+
+#[cortex_m_rt::entry]
+fn main() -> ! {
+    // Every check of the file, CRC included, once at boot.
+    let policy = match Policy::decode(&POLICY) {
+        Ok(p) => p,
+        Err(_) => panic!("the policy in flash is damaged"),
+    };
+    let actor = match Actor::new(&policy) {
+        Ok(a) => a,
+        Err(_) => panic!("the policy does not match the compiled sizes"),
+    };
+    rlfc_qemu::run(ControlFirmware::<_, OBS, ACT>::new(Net(actor), FIXED_POINT))
+}
