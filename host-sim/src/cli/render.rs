@@ -1,12 +1,157 @@
-//! `rlfc render`: Rendering.
+//! `rlfc render`: a biped rollout as an animated GIF, a stick-figure strip PNG, a CSV of the
+//! trajectory and a JSON summary.
 
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
 use clap::Args;
+
+use crate::env::biped::{Biped, BipedOptions, controller, draw};
+use crate::io::write_json_atomic;
 
 /// Arguments of `rlfc render`.
 #[derive(Debug, Args)]
-pub struct RenderArgs {}
+pub struct RenderArgs {
+    /// Scripted controller: `stand` (PD posture), `zero` (no torque) or `random`.
+    #[arg(long, required_unless_present = "policy", conflicts_with = "policy")]
+    pub controller: Option<String>,
+    /// A trained policy file (`.rlfc`) to run instead of a scripted controller.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Directory for the GIF, PNG, CSV and JSON files (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Reset seed: the initial state (MATLAB's walkerResetFcn draw) and the random controller.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// One GIF frame every this many control steps (2 = 20 frames per second, real time).
+    #[arg(long, default_value_t = 2)]
+    pub frame_every: usize,
+    /// Plant options.
+    #[command(flatten)]
+    pub plant: BipedPlantArgs,
+}
+
+/// Biped plant options on the command line; every flag overrides one [`BipedOptions`] field
+/// (defaults: MATLAB's robot). Other commands that build a biped can flatten this too.
+#[derive(Clone, Debug, Default, Args)]
+pub struct BipedPlantArgs {
+    /// Multiply every body's mass (and inertia) by this factor.
+    #[arg(long)]
+    pub mass_scale: Option<f32>,
+    /// Torso mass, kg (MATLAB 0.16).
+    #[arg(long)]
+    pub torso_mass: Option<f32>,
+    /// Foot-ground friction coefficient (rlfc 0.8; MATLAB static 0.9, kinetic 0.7).
+    #[arg(long)]
+    pub friction: Option<f32>,
+    /// Joint torque at action 1, N m (MATLAB 3).
+    #[arg(long)]
+    pub max_torque: Option<f32>,
+    /// Torque lag time constant, s (MATLAB 0.01).
+    #[arg(long)]
+    pub torque_time_constant: Option<f32>,
+    /// Joint damping, N m s/rad (MATLAB 1).
+    #[arg(long)]
+    pub joint_damping: Option<f32>,
+    /// Ground slope, degrees (positive = uphill).
+    #[arg(long)]
+    pub slope_deg: Option<f32>,
+    /// Gaussian sensor noise, standard deviation in each observation's unit.
+    #[arg(long)]
+    pub obs_noise: Option<f32>,
+    /// Gravitational acceleration, m/s^2 (9.80665).
+    #[arg(long)]
+    pub gravity: Option<f32>,
+    /// Episode length, s (MATLAB Tf = 10).
+    #[arg(long)]
+    pub final_time: Option<f32>,
+    /// Always start from the rest pose (no walkerResetFcn randomization).
+    #[arg(long)]
+    pub rest_start: bool,
+    /// Leave the foot contact flags out of the observation (MATLAB's layout).
+    #[arg(long)]
+    pub no_contact_flags: bool,
+    /// Physics steps per 25 ms control step (5).
+    #[arg(long)]
+    pub substeps: Option<u32>,
+}
+
+impl BipedPlantArgs {
+    /// The options these flags describe, on top of the defaults.
+    pub fn options(&self) -> BipedOptions {
+        let mut o = BipedOptions::default();
+        if let Some(s) = self.mass_scale {
+            o.torso_mass *= s;
+            o.thigh_mass *= s;
+            o.shin_mass *= s;
+            o.foot_mass *= s;
+        }
+        let set = |field: &mut f32, v: Option<f32>| {
+            if let Some(v) = v {
+                *field = v;
+            }
+        };
+        set(&mut o.torso_mass, self.torso_mass);
+        set(&mut o.friction, self.friction);
+        set(&mut o.max_torque, self.max_torque);
+        set(&mut o.torque_time_constant, self.torque_time_constant);
+        set(&mut o.joint_damping, self.joint_damping);
+        set(&mut o.slope, self.slope_deg.map(f32::to_radians));
+        set(&mut o.obs_noise_std, self.obs_noise);
+        set(&mut o.gravity, self.gravity);
+        set(&mut o.final_time, self.final_time);
+        if let Some(n) = self.substeps {
+            o.substeps = n;
+        }
+        o.randomize_reset = !self.rest_start;
+        o.contact_flags = !self.no_contact_flags;
+        o
+    }
+}
 
 /// Runs `rlfc render`.
-pub fn run(_args: RenderArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`rlfc render` is not built yet (issue #5)")
+pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    let options = args.plant.options();
+    let mut biped = Biped::new(options).context("building the biped")?;
+    let mut ctrl = match (&args.controller, &args.policy) {
+        (Some(name), _) => controller::by_name(name, args.seed).with_context(|| {
+            format!(
+                "unknown controller `{name}`: choose one of {}",
+                controller::NAMES.join(", ")
+            )
+        })?,
+        (None, Some(path)) => bail!(
+            "`--policy {}`: running policy files needs the host policy evaluator \
+             (rlfc_host_sim::policy, issue #3), which is not on main yet; use --controller",
+            path.display()
+        ),
+        (None, None) => bail!("give --controller NAME or --policy FILE"),
+    };
+    let rollout = draw::record(&mut biped, ctrl.as_mut(), args.seed)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let stem = format!("biped-{}-seed{}", rollout.controller, args.seed);
+    let path = |ext: &str| args.out.join(format!("{stem}.{ext}"));
+    rollout.write_gif(&path("gif"), (480, 360), args.frame_every)?;
+    rollout.write_strip(&path("png"), 6)?;
+    rollout.write_csv(&path("csv"))?;
+    let summary = rollout.summary();
+    write_json_atomic(
+        &path("json"),
+        &serde_json::json!({ "summary": summary, "options": options, "controller": rollout.controller, "seed": args.seed }),
+    )?;
+    println!(
+        "{}: {} steps ({:.2} s), distance {:.3} m, return {:.2}, {}; max joint separation {:.2e} m, max foot penetration {:.2e} m",
+        rollout.controller,
+        summary.steps,
+        summary.time,
+        summary.distance,
+        summary.episode_return,
+        summary.termination.map_or("ran to the time limit".to_string(), |t| format!("terminated ({t})")),
+        summary.max_joint_separation,
+        summary.max_foot_penetration,
+    );
+    println!("wrote {}.{{gif,png,csv,json}}", args.out.join(&stem).display());
+    Ok(())
 }

@@ -12,6 +12,8 @@
 
 use serde::Serialize;
 
+pub mod biped;
+
 /// What a plant observes and accepts, and its timing.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct EnvSpec {

@@ -1,0 +1,186 @@
+//! Plant options: what tests, users and domain randomization may vary.
+
+use serde::Serialize;
+
+use super::model;
+use crate::env::EnvError;
+
+/// Physical and numerical options of the biped. `Default` is MATLAB's robot
+/// (`robotParametersRL.m`, see docs/biped.md) with the physics settings rlfc chose for rapier.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct BipedOptions {
+    /// Torso mass, kg. MATLAB: brick 5 x 8 x 8 cm at `density` 500 kg/m^3 = 0.16 kg. The inertia
+    /// scales with the mass (same shape).
+    pub torso_mass: f32,
+    /// Mass of each thigh, kg. MATLAB: cylinder 10 cm x r 0.75 cm at 500 kg/m^3 = 0.00884 kg.
+    pub thigh_mass: f32,
+    /// Mass of each shin, kg. MATLAB: as the thigh.
+    pub shin_mass: f32,
+    /// Mass of each foot, kg. MATLAB: brick 5 x 4 x 1 cm at `foot_density` 1000 kg/m^3 plus four
+    /// 1 g contact spheres = 0.024 kg.
+    pub foot_mass: f32,
+    /// Foot-ground Coulomb friction coefficient, for sticking and sliding alike. MATLAB has
+    /// `mu_s` = 0.9 (static) and `mu_k` = 0.7 (kinetic); rapier has one coefficient, and 0.8
+    /// is within 0.1 of both regimes.
+    pub friction: f32,
+    /// Joint torque at action 1, N m. MATLAB: `max_torque` = 3.
+    pub max_torque: f32,
+    /// Time constant of the first-order lag from commanded to applied torque, s. MATLAB:
+    /// `motion_time_constant` = 0.01 (the Simulink-PS input filter). 0 applies the command
+    /// directly.
+    pub torque_time_constant: f32,
+    /// Viscous damping of every joint, N m s/rad. MATLAB: `joint_damping` = 1. Applied
+    /// implicitly by rapier's multibody solver.
+    pub joint_damping: f32,
+    /// Translational damping of the torso against the world, N s/m. MATLAB: `world_damping` =
+    /// 1e-3 (on the torso's 6-DOF joint).
+    pub world_damping: f32,
+    /// Rotational damping of the torso against the world, N m s/rad. MATLAB:
+    /// `world_rot_damping` = 5e-2.
+    pub world_rot_damping: f32,
+    /// Gravitational acceleration, m/s^2. MATLAB: 9.80665.
+    pub gravity: f32,
+    /// Ground slope, rad; positive = uphill in +x. MATLAB: 0 (flat plane). Torso height is
+    /// measured vertically above the ground under the torso.
+    pub slope: f32,
+    /// Standard deviation of Gaussian noise added to every measured observation element (not to
+    /// the previous action nor the contact flags), in that element's unit. MATLAB: 0.
+    pub obs_noise_std: f32,
+    /// Append one contact flag per foot (1 = the foot carried load during the last step) to the
+    /// observation. MATLAB: absent; on by default because gait learning benefits from it.
+    pub contact_flags: bool,
+    /// Randomize the initial state as MATLAB's `walkerResetFcn` (half the episodes from rest,
+    /// half with random foot placement and, half of those, a random speed). Off: always the
+    /// rest pose.
+    pub randomize_reset: bool,
+    /// Fix the torso in the air (a test rig): the legs swing freely. For actuator and energy
+    /// tests; episodes never terminate on height or pitch.
+    pub fixed_torso: bool,
+    /// Episode length Tf, s. MATLAB: `Tf` = 10 (400 steps of Ts = 0.025 s). Also sets the
+    /// per-step survival reward 25 Ts / Tf.
+    pub final_time: f32,
+    /// Physics steps per control step (Ts = 0.025 s). rlfc: 5, i.e. 5 ms physics steps; see
+    /// docs/biped.md for the accuracy and speed trade-off.
+    pub substeps: u32,
+    /// rapier's solver iterations (internal substeps) per physics step. rlfc: 1.
+    pub solver_iterations: u32,
+    /// rapier's length unit, m: scales its contact tolerances (allowed penetration 0.005 x unit,
+    /// prediction distance 0.02 x unit) to the robot's size. rlfc: 0.1.
+    pub length_unit: f32,
+}
+
+impl Default for BipedOptions {
+    fn default() -> Self {
+        Self {
+            torso_mass: model::torso_mass_matlab(),
+            thigh_mass: model::segment_mass_matlab(),
+            shin_mass: model::segment_mass_matlab(),
+            foot_mass: model::foot_mass_matlab(),
+            friction: 0.8,
+            max_torque: 3.0,
+            torque_time_constant: 0.01,
+            joint_damping: 1.0,
+            world_damping: 1e-3,
+            world_rot_damping: 5e-2,
+            gravity: 9.80665,
+            slope: 0.0,
+            obs_noise_std: 0.0,
+            contact_flags: true,
+            randomize_reset: true,
+            fixed_torso: false,
+            final_time: 10.0,
+            substeps: 5,
+            solver_iterations: 1,
+            length_unit: 0.1,
+        }
+    }
+}
+
+impl BipedOptions {
+    /// Refuses options the plant cannot simulate meaningfully, naming the first bad field.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        let positive = [
+            ("torso_mass", self.torso_mass),
+            ("thigh_mass", self.thigh_mass),
+            ("shin_mass", self.shin_mass),
+            ("foot_mass", self.foot_mass),
+            ("final_time", self.final_time),
+            ("length_unit", self.length_unit),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(invalid(name, format!("{value} is not a positive number")));
+            }
+        }
+        let non_negative = [
+            ("friction", self.friction),
+            ("max_torque", self.max_torque),
+            ("torque_time_constant", self.torque_time_constant),
+            ("joint_damping", self.joint_damping),
+            ("world_damping", self.world_damping),
+            ("world_rot_damping", self.world_rot_damping),
+            ("obs_noise_std", self.obs_noise_std),
+        ];
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(invalid(name, format!("{value} is not a number >= 0")));
+            }
+        }
+        if !self.gravity.is_finite() {
+            return Err(invalid("gravity", format!("{} is not finite", self.gravity)));
+        }
+        if !(self.slope.is_finite() && self.slope.abs() < 0.5) {
+            return Err(invalid(
+                "slope",
+                format!("{} rad is outside (-0.5, 0.5)", self.slope),
+            ));
+        }
+        if !(1..=1000).contains(&self.substeps) {
+            return Err(invalid("substeps", format!("{} is not in 1..=1000", self.substeps)));
+        }
+        if !(1..=100).contains(&self.solver_iterations) {
+            return Err(invalid(
+                "solver_iterations",
+                format!("{} is not in 1..=100", self.solver_iterations),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn invalid(name: &'static str, reason: String) -> EnvError {
+    EnvError::InvalidOption { name, reason }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert_eq!(BipedOptions::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn a_bad_field_is_named() {
+        let options = BipedOptions {
+            friction: f32::NAN,
+            ..BipedOptions::default()
+        };
+        match options.validate() {
+            Err(EnvError::InvalidOption { name, .. }) => assert_eq!(name, "friction"),
+            other => panic!("expected InvalidOption, got {other:?}"),
+        }
+        let options = BipedOptions {
+            substeps: 0,
+            ..BipedOptions::default()
+        };
+        assert!(matches!(
+            options.validate(),
+            Err(EnvError::InvalidOption {
+                name: "substeps",
+                ..
+            })
+        ));
+    }
+}
