@@ -36,7 +36,11 @@ fn an_episode_is_bit_identical_for_one_seed() {
     let first = episode_bits(&mut a, 11);
     let again = episode_bits(&mut a, 11);
     assert_eq!(first, again);
-    assert!(first.len() > 10 * 25, "episode too short to mean much: {}", first.len());
+    assert!(
+        first.len() > 10 * 25,
+        "episode too short to mean much: {}",
+        first.len()
+    );
 }
 
 #[test]
@@ -62,11 +66,17 @@ fn different_seeds_give_different_starts() {
         starts.push((b.state().joint_angle[2], b.state().vx));
     }
     let rest_hip = InitialState::rest().legs[0].hip;
-    let rest = starts.iter().filter(|s| s.0 == rest_hip && s.1 == 0.0).count();
+    let rest = starts
+        .iter()
+        .filter(|s| s.0 == rest_hip && s.1 == 0.0)
+        .count();
     let moving = starts.iter().filter(|s| s.1 != 0.0).count();
     let mut distinct = starts.clone();
     distinct.sort_by(|a, b| a.partial_cmp(b).expect("finite"));
     distinct.dedup();
     assert!(distinct.len() >= 5, "{starts:?}");
-    assert!(rest >= 1 && rest < 12 && moving >= 1, "seeds 0..12 must cover rest and moving starts: {starts:?}");
+    assert!(
+        (1..12).contains(&rest) && moving >= 1,
+        "seeds 0..12 must cover rest and moving starts: {starts:?}"
+    );
 }

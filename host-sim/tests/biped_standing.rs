@@ -30,7 +30,11 @@ fn stand(biped: &mut Biped, seed: u64) -> (usize, f32, f32) {
         );
         separation = separation.max(report.joint_separation);
         penetration = penetration.max(report.foot_penetration);
-        assert!(!step.terminated, "seed {seed}: fell at step {}: {:?}", report.step, report.termination);
+        assert!(
+            !step.terminated,
+            "seed {seed}: fell at step {}: {:?}",
+            report.step, report.termination
+        );
         if step.done() {
             return (report.step, separation, penetration);
         }
@@ -49,7 +53,9 @@ fn pd_controller_stands_for_ten_seconds_from_every_kind_of_reset() {
         separation = separation.max(s);
         penetration = penetration.max(p);
     }
-    println!("PD, 12 seeds x 400 steps: max joint separation {separation:.3e} m, max foot penetration {penetration:.3e} m");
+    println!(
+        "PD, 12 seeds x 400 steps: max joint separation {separation:.3e} m, max foot penetration {penetration:.3e} m"
+    );
 }
 
 #[test]
@@ -71,7 +77,10 @@ fn standing_robot_carries_its_weight_on_its_feet() {
     let o = biped.options();
     let weight = (o.torso_mass + 2.0 * (o.thigh_mass + o.shin_mass + o.foot_mass)) * o.gravity;
     let force: f32 = biped.report().foot_force.iter().sum();
-    assert!((force - weight).abs() < 0.01 * weight, "ground force {force} N, weight {weight} N");
+    assert!(
+        (force - weight).abs() < 0.01 * weight,
+        "ground force {force} N, weight {weight} N"
+    );
     assert!(biped.report().foot_contact.iter().all(|&c| c));
     // Both contact flags are in the observation.
     assert_eq!(&obs[23..25], &[1.0, 1.0]);

@@ -51,7 +51,8 @@ fn zero_torque_from_a_forward_lean_falls_by_pitch() {
         pitch: lean,
         ..InitialState::rest()
     };
-    b.reset_to(&start, 0, &mut obs).expect("a valid initial state");
+    b.reset_to(&start, 0, &mut obs)
+        .expect("a valid initial state");
     let (steps, termination, _) = run(&mut b, &mut obs, [0.0; 6]);
     assert_eq!(termination, Some(Termination::Pitch));
     assert!(steps < 80, "took {steps} steps to fall");
@@ -90,10 +91,16 @@ fn an_injected_non_finite_state_is_a_physics_fault_with_a_finite_observation() {
     b.step(&[0.0; 6], &mut obs).expect("step");
     let before = obs.clone();
     b.inject_fault();
-    let step = b.step(&[0.0; 6], &mut obs).expect("a fault is a termination, not an error");
+    let step = b
+        .step(&[0.0; 6], &mut obs)
+        .expect("a fault is a termination, not an error");
     assert!(step.terminated && !step.truncated);
     assert_eq!(step.reward, 0.0);
-    assert!(matches!(b.report().termination, Some(Termination::PhysicsFault(_))), "{:?}", b.report().termination);
+    assert!(
+        matches!(b.report().termination, Some(Termination::PhysicsFault(_))),
+        "{:?}",
+        b.report().termination
+    );
     // The learner never sees NaN: the last healthy observation stands.
     assert_eq!(obs, before);
     assert!(b.distance().is_finite());
@@ -111,10 +118,17 @@ fn an_absurd_torque_limit_blows_up_into_a_reported_fault() {
         ..rest_options()
     });
     b.reset(0, &mut obs).expect("reset");
-    let step = b.step(&[1.0; 6], &mut obs).expect("a fault is a termination");
+    let step = b
+        .step(&[1.0; 6], &mut obs)
+        .expect("a fault is a termination");
     assert!(step.terminated);
     assert!(
-        matches!(b.report().termination, Some(Termination::PhysicsFault(Fault::NonFinite | Fault::Quarantined))),
+        matches!(
+            b.report().termination,
+            Some(Termination::PhysicsFault(
+                Fault::NonFinite | Fault::Quarantined
+            ))
+        ),
         "{:?}",
         b.report().termination
     );
@@ -125,8 +139,12 @@ fn an_absurd_torque_limit_blows_up_into_a_reported_fault() {
         ..rest_options()
     });
     b.reset(0, &mut obs).expect("reset");
-    b.step(&[1.0; 6], &mut obs).expect("a fault is a termination");
-    assert_eq!(b.report().termination, Some(Termination::PhysicsFault(Fault::Unphysical)));
+    b.step(&[1.0; 6], &mut obs)
+        .expect("a fault is a termination");
+    assert_eq!(
+        b.report().termination,
+        Some(Termination::PhysicsFault(Fault::Unphysical))
+    );
 }
 
 #[test]
@@ -143,7 +161,11 @@ fn the_time_limit_truncates_at_400_steps() {
         assert!(!step.terminated);
         assert_eq!(step.truncated, k == 400, "step {k}");
         // The survival bonus 25 Ts/Tf = 0.0625 dominates a still robot's reward.
-        assert!((step.reward - 0.0625).abs() < 0.01, "step {k}: {}", step.reward);
+        assert!(
+            (step.reward - 0.0625).abs() < 0.01,
+            "step {k}: {}",
+            step.reward
+        );
     }
     assert!(b.report().truncated && b.report().termination.is_none());
     assert_eq!(b.step(&action, &mut obs), Err(EnvError::NotRunning));
@@ -159,26 +181,48 @@ fn a_nan_action_is_a_clear_error_and_loses_nothing() {
     let err = b
         .step(&[0.0, 0.0, f32::NAN, 0.0, 0.0, 0.0], &mut obs)
         .expect_err("NaN refused");
-    assert!(matches!(err, EnvError::NonFiniteAction { index: 2, .. }), "{err}");
+    assert!(
+        matches!(err, EnvError::NonFiniteAction { index: 2, .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains("element 2"), "{err}");
-    let err = b.step(&[f32::INFINITY; 6], &mut obs).expect_err("inf refused");
+    let err = b
+        .step(&[f32::INFINITY; 6], &mut obs)
+        .expect_err("inf refused");
     assert!(matches!(err, EnvError::NonFiniteAction { index: 0, .. }));
     // Nothing moved and the episode goes on.
     assert_eq!(b.state(), state);
     assert_eq!(obs, kept);
     assert_eq!(b.report().step, 1);
-    assert!(!b.step(&[0.1; 6], &mut obs).expect("a valid step after the error").done());
+    assert!(
+        !b.step(&[0.1; 6], &mut obs)
+            .expect("a valid step after the error")
+            .done()
+    );
 }
 
 #[test]
 fn malformed_calls_are_refused_with_their_reason() {
     let (mut b, mut obs) = biped(rest_options());
     assert_eq!(b.step(&[0.0; 6], &mut obs), Err(EnvError::NotRunning));
-    assert!(matches!(b.reset(0, &mut [0.0; 3]), Err(EnvError::ObsDims { expected: 25, got: 3 })));
+    assert!(matches!(
+        b.reset(0, &mut [0.0; 3]),
+        Err(EnvError::ObsDims {
+            expected: 25,
+            got: 3
+        })
+    ));
     b.reset(0, &mut obs).expect("reset");
-    assert!(matches!(b.step(&[0.0; 5], &mut obs), Err(EnvError::ActionDims { expected: 6, got: 5 })));
+    assert!(matches!(
+        b.step(&[0.0; 5], &mut obs),
+        Err(EnvError::ActionDims {
+            expected: 6,
+            got: 5
+        })
+    ));
     // Out-of-range actions are clamped, not refused.
-    b.step(&[5.0, -5.0, 0.0, 0.0, 0.0, 0.0], &mut obs).expect("clamped");
+    b.step(&[5.0, -5.0, 0.0, 0.0, 0.0, 0.0], &mut obs)
+        .expect("clamped");
     assert_eq!(&b.report().action[..2], &[1.0, -1.0]);
     // Bad options and initial states name what is wrong.
     let err = Biped::new(BipedOptions {
@@ -190,7 +234,9 @@ fn malformed_calls_are_refused_with_their_reason() {
     assert!(err.to_string().contains("friction"), "{err}");
     let mut start = InitialState::rest();
     start.legs[1].knee = -0.5;
-    let err = b.reset_to(&start, 0, &mut obs).expect_err("knee past its limit refused");
+    let err = b
+        .reset_to(&start, 0, &mut obs)
+        .expect_err("knee past its limit refused");
     assert!(err.to_string().contains("left_knee"), "{err}");
     assert!(b.push(f32::NAN, 0.0, 0.0).is_err());
 }

@@ -148,10 +148,17 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         summary.time,
         summary.distance,
         summary.episode_return,
-        summary.termination.map_or("ran to the time limit".to_string(), |t| format!("terminated ({t})")),
+        summary
+            .termination
+            .map_or("ran to the time limit".to_string(), |t| format!(
+                "terminated ({t})"
+            )),
         summary.max_joint_separation,
         summary.max_foot_penetration,
     );
-    println!("wrote {}.{{gif,png,csv,json}}", args.out.join(&stem).display());
+    println!(
+        "wrote {}.{{gif,png,csv,json}}",
+        args.out.join(&stem).display()
+    );
     Ok(())
 }

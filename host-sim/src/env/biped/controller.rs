@@ -157,7 +157,10 @@ mod tests {
     #[test]
     fn names_resolve() {
         for n in NAMES {
-            assert_eq!(by_name(n, 0).map(|c| c.name().to_string()), Some(n.to_string()));
+            assert_eq!(
+                by_name(n, 0).map(|c| c.name().to_string()),
+                Some(n.to_string())
+            );
         }
         assert!(by_name("walk", 0).is_none());
     }

@@ -9,9 +9,11 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::model::{FOOT_X, FOOT_Z, HIP_IN_TORSO, LEFT, RIGHT, SHIN_LENGTH, THIGH_LENGTH, TORSO_X, TORSO_Z};
-use super::{BipedOptions, BipedState, BodyPose, Controller, JOINT_NAMES, Poses, StepReport};
 use super::Biped;
+use super::model::{
+    FOOT_X, FOOT_Z, HIP_IN_TORSO, LEFT, RIGHT, SHIN_LENGTH, THIGH_LENGTH, TORSO_X, TORSO_Z,
+};
+use super::{BipedOptions, BipedState, BodyPose, Controller, JOINT_NAMES, Poses, StepReport};
 use crate::env::{Env, EnvError};
 use crate::io::write_atomic;
 use crate::plot::register_fonts;
@@ -96,7 +98,9 @@ impl Rollout {
     pub fn summary(&self) -> RolloutSummary {
         let last = self.frames.last().map(|f| f.report).unwrap_or_default();
         let fold = |f: fn(&StepReport) -> f32| {
-            self.frames.iter().fold(0.0_f32, |m, fr| m.max(f(&fr.report)))
+            self.frames
+                .iter()
+                .fold(0.0_f32, |m, fr| m.max(f(&fr.report)))
         };
         RolloutSummary {
             steps: last.step,
@@ -114,7 +118,14 @@ impl Rollout {
     pub fn write_csv(&self, path: &Path) -> anyhow::Result<()> {
         let mut out = String::new();
         let mut header = vec![
-            "step", "time_s", "x_m", "z_m", "pitch_rad", "vx_mps", "vz_mps", "pitch_rate_radps",
+            "step",
+            "time_s",
+            "x_m",
+            "z_m",
+            "pitch_rad",
+            "vx_mps",
+            "vz_mps",
+            "pitch_rate_radps",
         ]
         .into_iter()
         .map(String::from)
@@ -240,7 +251,10 @@ impl Rollout {
             format!("{}   seed {}", self.controller, self.seed),
             format!("t = {:5.2} s", r.time),
             format!("distance = {:6.3} m", r.distance),
-            format!("reward = {:6.3}   return = {:6.2}", r.reward, r.episode_return),
+            format!(
+                "reward = {:6.3}   return = {:6.2}",
+                r.reward, r.episode_return
+            ),
         ];
         if let Some(t) = r.termination {
             text.push(format!("terminated: {}", t.name()));
@@ -265,7 +279,11 @@ impl Rollout {
             let (top, bottom) = root.split_vertically(panel_h);
             let last = self.frames.len() - 1;
             for (p, area) in top.split_evenly((1, panels)).iter().enumerate() {
-                let i = if panels == 1 { last } else { p * last / (panels - 1) };
+                let i = if panels == 1 {
+                    last
+                } else {
+                    p * last / (panels - 1)
+                };
                 let frame = &self.frames[i];
                 let camera = Camera::following(frame.state.x, (panel_w, panel_h), 950.0);
                 draw_ground(area, &camera, self.options.slope)?;
@@ -296,7 +314,10 @@ impl Rollout {
             };
             draw_ground(&bottom, &camera, self.options.slope)?;
             let every = (0.5 / super::SAMPLE_TIME).round() as usize;
-            let picks: Vec<usize> = (0..=last).step_by(every).chain(std::iter::once(last)).collect();
+            let picks: Vec<usize> = (0..=last)
+                .step_by(every)
+                .chain(std::iter::once(last))
+                .collect();
             let n = picks.len().max(2) as f32;
             for (k, &i) in picks.iter().enumerate() {
                 let fade = 0.25 + 0.75 * k as f32 / (n - 1.0);
@@ -422,8 +443,12 @@ fn draw_ground<DB: DrawingBackend>(
         ))
         .map_err(draw_err)?;
         if long {
-            area.draw(&Text::new(format!("{:.1}", x), (px - 8, py + 13), font.clone()))
-                .map_err(draw_err)?;
+            area.draw(&Text::new(
+                format!("{:.1}", x),
+                (px - 8, py + 13),
+                font.clone(),
+            ))
+            .map_err(draw_err)?;
         }
     }
     Ok(())
@@ -440,10 +465,15 @@ fn draw_robot<DB: DrawingBackend>(
         let mix = |v: u8| (255.0 - alpha * (255.0 - v as f32)).round() as u8;
         RGBColor(mix(c.0), mix(c.1), mix(c.2))
     };
-    let width = (camera.scale * 1.5 * super::model::LEG_RADIUS).round().max(2.0) as u32;
+    let width = (camera.scale * 1.5 * super::model::LEG_RADIUS)
+        .round()
+        .max(2.0) as u32;
     let dot = (width / 2 + 2).max(3);
     // Left leg first (it is behind the right one in a view from the robot's right side).
-    for (leg, colour) in [(LEFT, RGBColor(255, 150, 40)), (RIGHT, RGBColor(31, 100, 180))] {
+    for (leg, colour) in [
+        (LEFT, RGBColor(255, 150, 40)),
+        (RIGHT, RGBColor(31, 100, 180)),
+    ] {
         let colour = fade(colour);
         let hip = world_point(&poses.torso, HIP_IN_TORSO[0], HIP_IN_TORSO[1]);
         let knee = world_point(&poses.thigh[leg], 0.0, -0.5 * THIGH_LENGTH);
@@ -460,18 +490,29 @@ fn draw_robot<DB: DrawingBackend>(
         area.draw(&Polygon::new(corners.to_vec(), colour.filled()))
             .map_err(draw_err)?;
         for joint in [knee, ankle] {
-            area.draw(&Circle::new(camera.px(joint), dot, fade(RGBColor(40, 40, 40)).filled()))
-                .map_err(draw_err)?;
+            area.draw(&Circle::new(
+                camera.px(joint),
+                dot,
+                fade(RGBColor(40, 40, 40)).filled(),
+            ))
+            .map_err(draw_err)?;
         }
     }
     let (hx, hz) = (0.5 * TORSO_X, 0.5 * TORSO_Z);
     let torso = [(-hx, -hz), (hx, -hz), (hx, hz), (-hx, hz)]
         .map(|(px, pz)| camera.px(world_point(&poses.torso, px, pz)));
-    area.draw(&Polygon::new(torso.to_vec(), fade(RGBColor(110, 110, 120)).filled()))
-        .map_err(draw_err)?;
+    area.draw(&Polygon::new(
+        torso.to_vec(),
+        fade(RGBColor(110, 110, 120)).filled(),
+    ))
+    .map_err(draw_err)?;
     let hip = world_point(&poses.torso, HIP_IN_TORSO[0], HIP_IN_TORSO[1]);
-    area.draw(&Circle::new(camera.px(hip), dot, fade(RGBColor(40, 40, 40)).filled()))
-        .map_err(draw_err)?;
+    area.draw(&Circle::new(
+        camera.px(hip),
+        dot,
+        fade(RGBColor(40, 40, 40)).filled(),
+    ))
+    .map_err(draw_err)?;
     Ok(())
 }
 

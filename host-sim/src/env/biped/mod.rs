@@ -18,8 +18,8 @@
 
 use std::f32::consts::FRAC_PI_4;
 
-use rand_distr::{Distribution, StandardNormal};
 use rand_core::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use rapier2d::prelude::*;
 use serde::Serialize;
@@ -169,11 +169,18 @@ pub struct BipedState {
 
 impl BipedState {
     fn is_finite(&self) -> bool {
-        [self.x, self.z, self.vx, self.vz, self.pitch, self.pitch_rate]
-            .iter()
-            .chain(&self.joint_angle)
-            .chain(&self.joint_speed)
-            .all(|v| v.is_finite())
+        [
+            self.x,
+            self.z,
+            self.vx,
+            self.vz,
+            self.pitch,
+            self.pitch_rate,
+        ]
+        .iter()
+        .chain(&self.joint_angle)
+        .chain(&self.joint_speed)
+        .all(|v| v.is_finite())
     }
 
     fn fastest(&self) -> f32 {
@@ -546,7 +553,8 @@ impl Biped {
                 * Pose::new(Vector::ZERO, -leg.knee)
                 * Pose::from_translation(Vector::new(0.0, -SHIN_LENGTH))
                 * Pose::new(Vector::ZERO, -leg.ankle);
-            let centre = ankle * Pose::from_translation(-Vector::new(ANKLE_IN_FOOT[0], ANKLE_IN_FOOT[1]));
+            let centre =
+                ankle * Pose::from_translation(-Vector::new(ANKLE_IN_FOOT[0], ANKLE_IN_FOOT[1]));
             for end in [-0.5 * FOOT_X, 0.5 * FOOT_X] {
                 let p = centre.transform_point(Vector::new(end, 0.0));
                 lowest = lowest.min(p.dot(normal) - CONTACT_RADIUS);
@@ -590,13 +598,32 @@ impl Biped {
         let mut worst = 0.0_f32;
         for leg in [RIGHT, LEFT] {
             let pairs = [
-                (h.torso, HIP_IN_TORSO, h.thigh[leg], [0.0, 0.5 * THIGH_LENGTH]),
-                (h.thigh[leg], [0.0, -0.5 * THIGH_LENGTH], h.shin[leg], [0.0, 0.5 * SHIN_LENGTH]),
-                (h.shin[leg], [0.0, -0.5 * SHIN_LENGTH], h.foot[leg], ANKLE_IN_FOOT),
+                (
+                    h.torso,
+                    HIP_IN_TORSO,
+                    h.thigh[leg],
+                    [0.0, 0.5 * THIGH_LENGTH],
+                ),
+                (
+                    h.thigh[leg],
+                    [0.0, -0.5 * THIGH_LENGTH],
+                    h.shin[leg],
+                    [0.0, 0.5 * SHIN_LENGTH],
+                ),
+                (
+                    h.shin[leg],
+                    [0.0, -0.5 * SHIN_LENGTH],
+                    h.foot[leg],
+                    ANKLE_IN_FOOT,
+                ),
             ];
             for (parent, a1, child, a2) in pairs {
-                let p1 = bodies[parent].position().transform_point(Vector::new(a1[0], a1[1]));
-                let p2 = bodies[child].position().transform_point(Vector::new(a2[0], a2[1]));
+                let p1 = bodies[parent]
+                    .position()
+                    .transform_point(Vector::new(a1[0], a1[1]));
+                let p2 = bodies[child]
+                    .position()
+                    .transform_point(Vector::new(a2[0], a2[1]));
                 worst = worst.max((p1 - p2).length());
             }
         }
@@ -633,7 +660,9 @@ impl Biped {
             ccd_solver,
             soft_bodies,
         } = &mut self.world;
-        let robot = [h.torso, h.thigh[0], h.thigh[1], h.shin[0], h.shin[1], h.foot[0], h.foot[1]];
+        let robot = [
+            h.torso, h.thigh[0], h.thigh[1], h.shin[0], h.shin[1], h.foot[0], h.foot[1],
+        ];
         for body in robot {
             bodies[body].reset_torques(false);
         }
@@ -793,7 +822,11 @@ impl Env for Biped {
         let dt = self.params.dt;
         let tc = self.options.torque_time_constant;
         let decay = if tc > 0.0 { (-dt / tc).exp() } else { 0.0 };
-        let mean_weight = if tc > 0.0 { tc / dt * (1.0 - decay) } else { 0.0 };
+        let mean_weight = if tc > 0.0 {
+            tc / dt * (1.0 - decay)
+        } else {
+            0.0
+        };
         let mut impulse = [0.0_f32; 2];
         let mut separation = 0.0_f32;
         let mut penetration = 0.0_f32;
@@ -925,4 +958,20 @@ pub fn measure_throughput(
         episodes,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plant_can_move_to_a_training_thread() {
+        fn is_send<T: Send>() {}
+        is_send::<Biped>();
+        let env: Box<dyn Env + Send> =
+            Box::new(Biped::new(BipedOptions::default()).expect("build"));
+        assert_eq!(env.spec().obs_dim(), obs::LEN_WITH_CONTACT);
+        assert_eq!(env.spec().act_dim(), N_JOINTS);
+        assert_eq!(env.spec().max_steps, 400);
+    }
 }

@@ -89,9 +89,8 @@ fn foot_gyration2() -> f32 {
     let brick = FOOT_X * FOOT_Y * FOOT_Z * FOOT_DENSITY;
     let brick_i = brick * (FOOT_X * FOOT_X + FOOT_Z * FOOT_Z) / 12.0;
     let half = 0.5 * FOOT_X;
-    let sphere_i = 4.0
-        * CONTACT_SPHERE_MASS
-        * (half * half + 0.4 * CONTACT_RADIUS * CONTACT_RADIUS);
+    let sphere_i =
+        4.0 * CONTACT_SPHERE_MASS * (half * half + 0.4 * CONTACT_RADIUS * CONTACT_RADIUS);
     (brick_i + sphere_i) / foot_mass_matlab()
 }
 
@@ -265,7 +264,11 @@ pub(crate) fn build(options: &BipedOptions) -> (World, Handles) {
     let mut foot = [torso; 2];
     let mut foot_collider = [ground_collider; 2];
     for leg in [RIGHT, LEFT] {
-        thigh[leg] = link(hip - Vector::new(0.0, 0.5 * THIGH_LENGTH), thigh_mp, &mut bodies);
+        thigh[leg] = link(
+            hip - Vector::new(0.0, 0.5 * THIGH_LENGTH),
+            thigh_mp,
+            &mut bodies,
+        );
         shin[leg] = link(
             hip - Vector::new(0.0, THIGH_LENGTH + 0.5 * SHIN_LENGTH),
             shin_mp,
@@ -381,7 +384,10 @@ fn set_damping(world: &mut World, handles: &Handles, options: &BipedOptions) {
 }
 
 /// The physics settings of the world (see docs/biped.md for the reasons).
-pub(crate) fn integration_parameters(options: &BipedOptions, sample_time: f32) -> IntegrationParameters {
+pub(crate) fn integration_parameters(
+    options: &BipedOptions,
+    sample_time: f32,
+) -> IntegrationParameters {
     IntegrationParameters {
         dt: sample_time / options.substeps as f32,
         num_solver_iterations: options.solver_iterations as usize,

@@ -127,7 +127,10 @@ impl BipedOptions {
             }
         }
         if !self.gravity.is_finite() {
-            return Err(invalid("gravity", format!("{} is not finite", self.gravity)));
+            return Err(invalid(
+                "gravity",
+                format!("{} is not finite", self.gravity),
+            ));
         }
         if !(self.slope.is_finite() && self.slope.abs() < 0.5) {
             return Err(invalid(
@@ -136,7 +139,10 @@ impl BipedOptions {
             ));
         }
         if !(1..=1000).contains(&self.substeps) {
-            return Err(invalid("substeps", format!("{} is not in 1..=1000", self.substeps)));
+            return Err(invalid(
+                "substeps",
+                format!("{} is not in 1..=1000", self.substeps),
+            ));
         }
         if !(1..=100).contains(&self.solver_iterations) {
             return Err(invalid(

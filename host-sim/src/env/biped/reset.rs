@@ -116,7 +116,10 @@ mod tests {
         for dx in [-0.05, -0.02, 0.0, 0.013, 0.05] {
             let leg = leg_inverse_kinematics(dx, -HIP_HEIGHT).expect("in reach");
             let (x, z) = leg_forward_kinematics(&leg);
-            assert!((x - dx).abs() < 1e-5 && (z + HIP_HEIGHT).abs() < 1e-5, "{dx}: {x} {z}");
+            assert!(
+                (x - dx).abs() < 1e-5 && (z + HIP_HEIGHT).abs() < 1e-5,
+                "{dx}: {x} {z}"
+            );
             assert!(leg.knee >= 0.0);
         }
         assert!(leg_inverse_kinematics(0.0, -0.25).is_none());
@@ -141,6 +144,9 @@ mod tests {
             }
         }
         assert!((900..1100).contains(&rest), "{rest} of 2000 from rest");
-        assert!((400..600).contains(&moving), "{moving} of 2000 with a speed");
+        assert!(
+            (400..600).contains(&moving),
+            "{moving} of 2000 with a speed"
+        );
     }
 }
