@@ -3,9 +3,13 @@
 //! The binary `rlfc` is a thin layer over this library: [`cli`] parses arguments and calls into
 //! the modules below.
 
+pub mod agent;
 pub mod cli;
 pub mod env;
 pub mod io;
+pub mod nn;
+pub mod noise;
 pub mod plot;
 pub mod policy;
 pub mod progress;
+pub mod replay;

@@ -13,6 +13,10 @@
 use serde::Serialize;
 
 pub mod biped;
+mod make;
+pub mod pendulum;
+
+pub use make::{EnvKind, MakeError, make};
 
 /// What a plant observes and accepts, and its timing.
 #[derive(Clone, Debug, PartialEq, Serialize)]

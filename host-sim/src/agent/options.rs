@@ -1,0 +1,338 @@
+//! DDPG and TD3 options: one struct mirroring MATLAB's `rlTD3AgentOptions` / `rlDDPGAgentOptions`
+//! (names in the docs), and the presets. DDPG is a configuration of TD3: one critic, no target
+//! policy smoothing, actor and targets updated every step (SB3 treats it so).
+
+use serde::{Deserialize, Serialize};
+
+use crate::nn::{AdamOptions, Init};
+use crate::noise::NoiseOptions;
+
+/// The algorithm a set of options configures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algorithm {
+    /// Deep deterministic policy gradient (Lillicrap et al. 2015): one critic.
+    Ddpg,
+    /// Twin delayed DDPG (Fujimoto et al. 2018): twin critics, target smoothing, delayed actor.
+    Td3,
+}
+
+/// How the critic takes the action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum CriticTopology {
+    /// `[obs, act]` concatenated into the first layer (SB3, sfujim, CleanRL).
+    Concat,
+    /// MATLAB's biped critic: obs -> FC h1 -> ReLU -> FC h2, plus act -> FC h2, summed, ReLU,
+    /// FC 1 (`createNetworks.m`). Needs exactly two hidden widths `[h1, h2]`.
+    Matlab,
+}
+
+/// The critic's regression loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum CriticLoss {
+    /// `mean (Q - y)^2` (PyTorch `F.mse_loss`: SB3, sfujim, CleanRL).
+    Mse,
+    /// `mean (Q - y)^2 / 2` (MATLAB Deep Learning Toolbox `mse`, "half mean squared error";
+    /// inferred for the RL Toolbox critics). Matters with gradient clipping and L2.
+    HalfMse,
+}
+
+/// Which critic value the actor ascends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActorObjective {
+    /// `Q_1(s, pi(s))` (sfujim, SB3, CleanRL).
+    FirstCritic,
+    /// `min_k Q_k(s, pi(s))` (MATLAB's TD3 doc: "uses the minimum value function estimate
+    /// during policy updates"; the same as `first-critic` with one critic).
+    MinCritic,
+}
+
+/// Named option sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// MATLAB's walking-biped example (`createNetworks.m`, `createDDPGAgent.m`,
+    /// `createTD3Agent.m`, R2021a; matlab-anchor §1.7-1.9).
+    MatlabBiped,
+    /// Stable-Baselines3 2.x library defaults, with the Gaussian 0.1 exploration of SB3's TD3
+    /// example (SB3 has no default noise).
+    Sb3,
+    /// rl-baselines3-zoo `td3.yml` / `ddpg.yml` for Pendulum-v1 and BipedalWalker-v3:
+    /// SB3 defaults with gamma 0.98, buffer 2e5, Gaussian 0.1 (warm-up 1e4 is a training
+    /// option).
+    Zoo,
+    /// RLtools' TD3 Pendulum benchmark (rltools.md §2.1): 64-64 nets, batch 100, buffer 1e4.
+    Rltools,
+}
+
+impl Preset {
+    /// The name used on the command line and in run files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::MatlabBiped => "matlab-biped",
+            Preset::Sb3 => "sb3",
+            Preset::Zoo => "zoo",
+            Preset::Rltools => "rltools",
+        }
+    }
+}
+
+/// Every option of the DDPG/TD3 update. Actions are in `[-1, 1]` throughout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Td3Options {
+    /// The algorithm these options were resolved for (informational; the fields decide).
+    pub algorithm: Algorithm,
+    /// Actor hidden widths; ReLU hidden layers, tanh output. MATLAB biped `[400, 300]`;
+    /// SB3 `net_arch` `[400, 300]`.
+    pub actor_hidden: Vec<usize>,
+    /// Critic hidden widths; ReLU hidden layers, linear output. MATLAB `[400, 300]`.
+    pub critic_hidden: Vec<usize>,
+    /// Where the action enters the critic.
+    pub critic_topology: CriticTopology,
+    /// Parameter initialisation.
+    pub init: Init,
+    /// Number of critics: 2 for TD3 (clipped double Q), 1 for DDPG. SB3 `n_critics`.
+    pub num_critics: usize,
+    /// Discount factor gamma. MATLAB `DiscountFactor`; SB3 `gamma`.
+    pub discount_factor: f32,
+    /// Transitions per gradient step. MATLAB `MiniBatchSize`; SB3 `batch_size`.
+    pub mini_batch_size: usize,
+    /// Replay capacity, transitions. MATLAB `ExperienceBufferLength`; SB3 `buffer_size`.
+    pub experience_buffer_length: usize,
+    /// Polyak factor tau of the target update, `target <- (1 - tau) target + tau net`.
+    /// MATLAB `TargetSmoothFactor`; SB3 `tau`.
+    pub target_smooth_factor: f32,
+    /// Critic updates between two target updates. MATLAB `TargetUpdateFrequency`; in SB3 the
+    /// targets move with the actor (`policy_delay`).
+    pub target_update_frequency: usize,
+    /// Critic updates between two actor updates (the TD3 delay d). MATLAB
+    /// `PolicyUpdateFrequency`; SB3 `policy_delay`; sfujim `policy_freq`.
+    pub policy_update_frequency: usize,
+    /// Std of the target policy smoothing noise, action units (0 = none, DDPG). MATLAB
+    /// `TargetPolicySmoothModel.StandardDeviation`; SB3 `target_policy_noise`.
+    pub target_policy_noise: f32,
+    /// Clip of the smoothing noise, action units. MATLAB `TargetPolicySmoothModel`
+    /// `LowerLimit`/`UpperLimit` (+-); SB3 `target_noise_clip`.
+    pub target_noise_clip: f32,
+    /// Exploration noise. MATLAB `ExplorationModel` (TD3) / `NoiseOptions` (DDPG); SB3
+    /// `action_noise`.
+    pub exploration: NoiseOptions,
+    /// The actor's optimizer. MATLAB `ActorOptimizerOptions` (R2021a: actor
+    /// `rlRepresentationOptions`).
+    pub actor_optimizer: AdamOptions,
+    /// Each critic's optimizer. MATLAB `CriticOptimizerOptions`.
+    pub critic_optimizer: AdamOptions,
+    /// Critic regression loss.
+    pub critic_loss: CriticLoss,
+    /// Which critic value the actor ascends.
+    pub actor_objective: ActorObjective,
+}
+
+impl Td3Options {
+    /// The options of `preset` for `algorithm`.
+    pub fn preset(preset: Preset, algorithm: Algorithm) -> Self {
+        let td3 = algorithm == Algorithm::Td3;
+        let sb3_adam = AdamOptions::default();
+        let mut o = match preset {
+            Preset::MatlabBiped => {
+                let adam = |l2| AdamOptions {
+                    learn_rate: 1e-3,
+                    gradient_threshold: 1.0,
+                    l2_regularization: l2,
+                    ..AdamOptions::default()
+                };
+                Self {
+                    algorithm,
+                    actor_hidden: vec![400, 300],
+                    critic_hidden: vec![400, 300],
+                    critic_topology: CriticTopology::Matlab,
+                    init: Init::Matlab,
+                    num_critics: 2,
+                    discount_factor: 0.99,
+                    mini_batch_size: 256,
+                    experience_buffer_length: 1_000_000,
+                    target_smooth_factor: 5e-3,
+                    target_update_frequency: 2,
+                    policy_update_frequency: 2,
+                    target_policy_noise: 0.2,
+                    target_noise_clip: 0.5,
+                    exploration: NoiseOptions::OrnsteinUhlenbeck {
+                        mean: 0.0,
+                        theta: 1.0,
+                        std: 0.1,
+                        initial: 0.0,
+                    },
+                    actor_optimizer: adam(1e-5),
+                    critic_optimizer: adam(2e-4),
+                    critic_loss: CriticLoss::HalfMse,
+                    actor_objective: ActorObjective::MinCritic,
+                }
+            }
+            Preset::Sb3 | Preset::Zoo => Self {
+                algorithm,
+                actor_hidden: vec![400, 300],
+                critic_hidden: vec![400, 300],
+                critic_topology: CriticTopology::Concat,
+                init: Init::Torch,
+                num_critics: 2,
+                discount_factor: if preset == Preset::Zoo { 0.98 } else { 0.99 },
+                mini_batch_size: 256,
+                experience_buffer_length: if preset == Preset::Zoo {
+                    200_000
+                } else {
+                    1_000_000
+                },
+                target_smooth_factor: 0.005,
+                target_update_frequency: 2,
+                policy_update_frequency: 2,
+                target_policy_noise: 0.2,
+                target_noise_clip: 0.5,
+                exploration: NoiseOptions::Gaussian { std: 0.1 },
+                actor_optimizer: sb3_adam,
+                critic_optimizer: sb3_adam,
+                critic_loss: CriticLoss::Mse,
+                actor_objective: ActorObjective::FirstCritic,
+            },
+            Preset::Rltools => Self {
+                algorithm,
+                actor_hidden: vec![64, 64],
+                critic_hidden: vec![64, 64],
+                critic_topology: CriticTopology::Concat,
+                init: Init::Torch,
+                num_critics: 2,
+                discount_factor: 0.99,
+                mini_batch_size: 100,
+                experience_buffer_length: 10_000,
+                target_smooth_factor: 0.005,
+                target_update_frequency: 2,
+                policy_update_frequency: 2,
+                target_policy_noise: 0.2,
+                target_noise_clip: 0.5,
+                exploration: NoiseOptions::Gaussian { std: 0.1 },
+                actor_optimizer: sb3_adam,
+                critic_optimizer: sb3_adam,
+                critic_loss: CriticLoss::Mse,
+                actor_objective: ActorObjective::FirstCritic,
+            },
+        };
+        if !td3 {
+            // DDPG = TD3 configured down: one critic, no smoothing, no delays.
+            o.num_critics = 1;
+            o.target_policy_noise = 0.0;
+            o.target_noise_clip = 0.0;
+            o.policy_update_frequency = 1;
+            o.target_update_frequency = 1;
+        }
+        o
+    }
+
+    /// Checks ranges and combinations; the message names the option.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("mini_batch_size", self.mini_batch_size),
+            ("experience_buffer_length", self.experience_buffer_length),
+            ("target_update_frequency", self.target_update_frequency),
+            ("policy_update_frequency", self.policy_update_frequency),
+        ];
+        for (name, v) in positive {
+            if v == 0 {
+                return Err(format!("{name} must be at least 1"));
+            }
+        }
+        if !(1..=2).contains(&self.num_critics) {
+            return Err(format!(
+                "num_critics must be 1 or 2, got {}",
+                self.num_critics
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.discount_factor) {
+            return Err(format!(
+                "discount_factor must be in [0, 1], got {}",
+                self.discount_factor
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.target_smooth_factor) {
+            return Err(format!(
+                "target_smooth_factor must be in [0, 1], got {}",
+                self.target_smooth_factor
+            ));
+        }
+        if self.target_policy_noise < 0.0 || self.target_noise_clip < 0.0 {
+            return Err("target_policy_noise and target_noise_clip must be >= 0".into());
+        }
+        if self.critic_topology == CriticTopology::Matlab && self.critic_hidden.len() != 2 {
+            return Err(format!(
+                "the matlab critic topology takes two hidden widths [h1, h2], got {:?}",
+                self.critic_hidden
+            ));
+        }
+        if self.actor_hidden.contains(&0) || self.critic_hidden.contains(&0) {
+            return Err("hidden widths must be positive".into());
+        }
+        for (name, o) in [
+            ("actor", &self.actor_optimizer),
+            ("critic", &self.critic_optimizer),
+        ] {
+            if !(o.learn_rate > 0.0 && o.learn_rate.is_finite()) {
+                return Err(format!(
+                    "{name} learn rate must be positive, got {}",
+                    o.learn_rate
+                ));
+            }
+            if o.gradient_threshold <= 0.0 || o.gradient_threshold.is_nan() {
+                return Err(format!("{name} gradient threshold must be positive"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ddpg_is_td3_configured_down() {
+        for preset in [
+            Preset::MatlabBiped,
+            Preset::Sb3,
+            Preset::Zoo,
+            Preset::Rltools,
+        ] {
+            let ddpg = Td3Options::preset(preset, Algorithm::Ddpg);
+            let td3 = Td3Options::preset(preset, Algorithm::Td3);
+            assert_eq!(ddpg.num_critics, 1);
+            assert_eq!(td3.num_critics, 2);
+            assert_eq!(ddpg.policy_update_frequency, 1);
+            assert_eq!(ddpg.target_policy_noise, 0.0);
+            assert_eq!(ddpg.actor_hidden, td3.actor_hidden);
+            assert!(ddpg.validate().is_ok() && td3.validate().is_ok());
+        }
+    }
+
+    #[test]
+    fn matlab_preset_carries_the_biped_examples_settings() {
+        let o = Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3);
+        assert_eq!(o.critic_optimizer.l2_regularization, 2e-4);
+        assert_eq!(o.actor_optimizer.l2_regularization, 1e-5);
+        assert_eq!(o.critic_optimizer.gradient_threshold, 1.0);
+        assert_eq!(o.mini_batch_size, 256);
+        assert_eq!(o.experience_buffer_length, 1_000_000);
+        assert!(
+            matches!(o.exploration, NoiseOptions::OrnsteinUhlenbeck { theta, std, .. } if theta == 1.0 && std == 0.1)
+        );
+    }
+
+    #[test]
+    fn invalid_options_name_the_field() {
+        let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
+        o.mini_batch_size = 0;
+        assert!(o.validate().unwrap_err().contains("mini_batch_size"));
+        let mut o = Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3);
+        o.critic_hidden = vec![64];
+        assert!(o.validate().unwrap_err().contains("matlab critic"));
+    }
+}

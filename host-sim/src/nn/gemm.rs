@@ -1,0 +1,159 @@
+//! The one matrix product every layer uses, over the `gemm` crate (AVX-512 kernels when the CPU
+//! has them, chosen at run time; see docs/performance.md for the measurement behind the choice).
+//!
+//! All matrices are row-major with a leading dimension (`ld`: elements between the starts of two
+//! rows), as in row-major BLAS. The call is single-threaded, so its result depends only on the
+//! shapes and the inputs: the same bytes on every run on one machine.
+
+/// Whether an operand is used as stored or transposed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Op {
+    /// Use the matrix as stored.
+    N,
+    /// Use its transpose.
+    T,
+}
+
+/// `C <- op(A) op(B) + (accumulate ? C : 0)`, with `C` of `m x n`, `op(A)` of `m x k` and
+/// `op(B)` of `k x n`, all row-major with leading dimensions `lda`, `ldb`, `ldc`.
+///
+/// Panics if a slice is too short for its shape: shapes come from the network's own layout, so a
+/// short slice is a bug here, never bad input.
+#[allow(clippy::too_many_arguments)]
+pub fn matmul(
+    op_a: Op,
+    op_b: Op,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            for row in 0..m {
+                c[row * ldc..row * ldc + n].fill(0.0);
+            }
+        }
+        return;
+    }
+    // Stored shapes (rows x cols) of A and B, and their (row stride, column stride) once `op`
+    // is applied.
+    let (a_rows, a_cols, a_rs, a_cs) = match op_a {
+        Op::N => (m, k, lda, 1),
+        Op::T => (k, m, 1, lda),
+    };
+    let (b_rows, b_cols, b_rs, b_cs) = match op_b {
+        Op::N => (k, n, ldb, 1),
+        Op::T => (n, k, 1, ldb),
+    };
+    let (a_ld_ok, b_ld_ok) = match (op_a, op_b) {
+        (Op::N, Op::N) => (lda >= k, ldb >= n),
+        (Op::N, Op::T) => (lda >= k, ldb >= k),
+        (Op::T, Op::N) => (lda >= m, ldb >= n),
+        (Op::T, Op::T) => (lda >= m, ldb >= k),
+    };
+    assert!(
+        a_ld_ok && b_ld_ok && ldc >= n,
+        "leading dimension too small"
+    );
+    assert!(a.len() >= (a_rows - 1) * lda + a_cols, "A is too short");
+    assert!(b.len() >= (b_rows - 1) * ldb + b_cols, "B is too short");
+    assert!(c.len() >= (m - 1) * ldc + n, "C is too short");
+    // SAFETY: the asserts above check that every element the product reads (A: m x k through
+    // strides (a_rs, a_cs), B: k x n through (b_rs, b_cs)) and writes (C: m x n through (ldc, 1))
+    // lies inside its slice; `c` is borrowed mutably, so it cannot alias `a` or `b`. The `gemm`
+    // crate takes column stride before row stride, and computes
+    // dst = alpha dst + beta lhs rhs, reading dst only when `read_dst` is true.
+    #[allow(unsafe_code)]
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            ldc as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            1.0f32,
+            1.0f32,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(op_a: Op, op_b: Op, m: usize, k: usize, n: usize, a: &[f32], b: &[f32]) -> Vec<f32> {
+        let at = |i: usize, p: usize| match op_a {
+            Op::N => a[i * k + p],
+            Op::T => a[p * m + i],
+        };
+        let bt = |p: usize, j: usize| match op_b {
+            Op::N => b[p * n + j],
+            Op::T => b[j * k + p],
+        };
+        let mut c = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k).map(|p| at(i, p) * bt(p, j)).sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn every_transpose_combination_matches_the_naive_product() {
+        let (m, k, n) = (5, 7, 3);
+        let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.11).cos()).collect();
+        for op_a in [Op::N, Op::T] {
+            for op_b in [Op::N, Op::T] {
+                let lda = if op_a == Op::N { k } else { m };
+                let ldb = if op_b == Op::N { n } else { k };
+                let mut c = vec![1.0; m * n];
+                matmul(op_a, op_b, m, k, n, &a, lda, &b, ldb, &mut c, n, false);
+                let want = naive(op_a, op_b, m, k, n, &a, &b);
+                for (x, y) in c.iter().zip(&want) {
+                    assert!((x - y).abs() < 1e-5, "{op_a:?}{op_b:?}: {x} vs {y}");
+                }
+                matmul(op_a, op_b, m, k, n, &a, lda, &b, ldb, &mut c, n, true);
+                for (x, y) in c.iter().zip(&want) {
+                    assert!((x - 2.0 * y).abs() < 1e-5, "accumulate");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn leading_dimensions_select_submatrices() {
+        // A is the left 2 columns of a 3 x 4 matrix; C is written into a 3 x 5 buffer.
+        let a = [1.0, 2.0, 9.0, 9.0, 3.0, 4.0, 9.0, 9.0, 5.0, 6.0, 9.0, 9.0];
+        let b = [1.0, 0.0, 0.0, 1.0];
+        let mut c = [0.0f32; 15];
+        matmul(Op::N, Op::N, 3, 2, 2, &a, 4, &b, 2, &mut c, 5, false);
+        assert_eq!(&c[0..2], &[1.0, 2.0]);
+        assert_eq!(&c[5..7], &[3.0, 4.0]);
+        assert_eq!(&c[10..12], &[5.0, 6.0]);
+        assert_eq!(c[2], 0.0);
+    }
+}
