@@ -13,3 +13,4 @@ pub mod plot;
 pub mod policy;
 pub mod progress;
 pub mod replay;
+pub mod train;

@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 
 /// Which noise process explores, and its parameters (all in normalized action units).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
+// Externally tagged (`{"gaussian": {"std": 0.1}}`): the binary run files (postcard) cannot
+// decode internally tagged enums.
+#[serde(rename_all = "kebab-case")]
 pub enum NoiseOptions {
     /// Independent `N(0, std^2)` per element and step (SB3 `NormalActionNoise`, sfujim
     /// `expl_noise`; MATLAB `rlTD3AgentOptions` default `GaussianActionNoise`).

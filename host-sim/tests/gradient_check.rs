@@ -1,5 +1,6 @@
 //! Finite-difference checks of the backward pass: every activation, both critic topologies, the
 //! parameter gradients and the gradient with respect to the side input (the action).
+#![allow(clippy::needless_range_loop)]
 
 use rand_core::{Rng, SeedableRng};
 use rlfc_host_sim::agent::td3::{actor_spec, critic_spec};

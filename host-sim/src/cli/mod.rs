@@ -23,6 +23,8 @@ pub struct Cli {
 }
 
 /// The subcommands of `rlfc`.
+// Parsed once per process: the size of the largest variant (`train`'s options) does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// The whole homework end to end (MDP, DDPG vs TD3, export, deployment check) with one report.

@@ -17,7 +17,9 @@ pub struct AdamOptions {
     /// Step size. MATLAB `LearnRate`; SB3 `learning_rate`.
     pub learn_rate: f32,
     /// Per-tensor L2-norm threshold on the gradient (`f32::INFINITY` = no clipping). MATLAB
-    /// `GradientThreshold` with `GradientThresholdMethod = "l2norm"`.
+    /// `GradientThreshold` with `GradientThresholdMethod = "l2norm"`. Stored in run files as
+    /// `null` when infinite (JSON has no infinity).
+    #[serde(with = "infinite_as_none")]
     pub gradient_threshold: f32,
     /// Weight of the L2 penalty added to the gradient. MATLAB `L2RegularizationFactor`.
     pub l2_regularization: f32,
@@ -41,6 +43,21 @@ impl Default for AdamOptions {
             beta2: 0.999,
             epsilon: 1e-8,
         }
+    }
+}
+
+/// Serializes an `f32` as `Option<f32>` with `None` for +infinity, so that JSON (which has no
+/// infinity) and postcard both round-trip it.
+mod infinite_as_none {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(x: &f32, s: S) -> Result<S::Ok, S::Error> {
+        let v = if *x == f32::INFINITY { None } else { Some(*x) };
+        v.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
     }
 }
 

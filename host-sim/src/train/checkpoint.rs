@@ -1,0 +1,334 @@
+//! Run files: the episode log, checkpoints, the resume state, the final agent and actor.
+//!
+//! Binary files (`state.bin`, `agent.bin`) are an 8-byte magic plus a postcard body; every file
+//! is written atomically (temp file, fsync, rename), so a run killed at any instant leaves the
+//! previous complete version.
+
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use super::{EpisodeStats, LoopState, RunConfig, RunFiles, RunRng, TrainSummary};
+use crate::agent::{Td3, Td3State};
+use crate::io::{write_atomic, write_json_atomic};
+use crate::nn::{Activation, Mlp};
+use crate::noise::Noise;
+use crate::plot::{Figure, Panel, Series};
+use crate::replay::ReplayBuffer;
+
+const RESUME_MAGIC: &[u8; 8] = b"RLFCRES1";
+const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT1";
+
+/// A checkpoint or resume file is unusable.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CheckpointError {
+    /// The file could not be read.
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not of the expected kind or version.
+    #[error("{0} is not an rlfc {1} file (bad magic)")]
+    BadMagic(PathBuf, &'static str),
+    /// The body does not decode.
+    #[error("decoding {path}: {reason}")]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+    /// The saved run was made with other options than the ones given.
+    #[error(
+        "{0} was written by a run with other options; resume with the same options (see options.json next to it)"
+    )]
+    ConfigMismatch(PathBuf),
+}
+
+/// Borrowed view of [`LoopState`] with the replay buffer passed separately; serializes to the
+/// same bytes as the owned struct.
+#[derive(Serialize)]
+struct LoopStateRef<'a> {
+    config: &'a RunConfig,
+    agent: &'a Td3State,
+    noise: &'a Noise,
+    rng: &'a RunRng,
+    stats: &'a [EpisodeStats],
+    total_steps: u64,
+    replay: Option<&'a ReplayBuffer>,
+}
+
+/// A trained agent on its own: enough to act, evaluate or export.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AgentFile {
+    /// The run's configuration.
+    pub config: RunConfig,
+    /// Observation elements.
+    pub obs_dim: usize,
+    /// Action elements.
+    pub act_dim: usize,
+    /// Networks and optimizer state.
+    pub agent: Td3State,
+}
+
+/// One actor layer as a policy file describes it: per sample `y = f(W x + b)`, `W` row-major
+/// `[outputs][inputs]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActorLayer {
+    /// Input features.
+    pub inputs: usize,
+    /// Output features.
+    pub outputs: usize,
+    /// Row-major `[outputs][inputs]`.
+    pub weights: Vec<f32>,
+    /// `[outputs]`.
+    pub bias: Vec<f32>,
+    /// Activation after the layer.
+    pub activation: Activation,
+}
+
+/// The actor in plain layers (`actor.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActorFile {
+    /// Observation elements.
+    pub obs_dim: usize,
+    /// Action elements (in `[-1, 1]`).
+    pub act_dim: usize,
+    /// The layers, input to output.
+    pub layers: Vec<ActorLayer>,
+}
+
+impl ActorFile {
+    /// The plain-layer description of an actor network.
+    pub fn from_actor(actor: &Mlp) -> Self {
+        let layers = actor
+            .layers
+            .iter()
+            .enumerate()
+            .map(|(l, d)| ActorLayer {
+                inputs: d.inputs,
+                outputs: d.outputs,
+                weights: actor.layer_out_in(l),
+                bias: actor.params[actor.layer_ranges(l).1].to_vec(),
+                activation: d.activation,
+            })
+            .collect();
+        Self {
+            obs_dim: actor.inputs,
+            act_dim: actor.outputs(),
+            layers,
+        }
+    }
+}
+
+fn encode<T: Serialize + ?Sized>(magic: &[u8; 8], value: &T) -> anyhow::Result<Vec<u8>> {
+    let mut bytes = magic.to_vec();
+    bytes.extend(postcard::to_allocvec(value).context("encoding")?);
+    Ok(bytes)
+}
+
+fn decode<T: for<'de> Deserialize<'de>>(
+    path: &Path,
+    magic: &[u8; 8],
+    kind: &'static str,
+) -> Result<T, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let body = bytes
+        .strip_prefix(magic.as_slice())
+        .ok_or_else(|| CheckpointError::BadMagic(path.to_path_buf(), kind))?;
+    postcard::from_bytes(body).map_err(|e| CheckpointError::Decode {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })
+}
+
+/// Reads a resume state.
+pub fn load_resume(path: &Path) -> Result<LoopState, CheckpointError> {
+    decode(path, RESUME_MAGIC, "resume state")
+}
+
+/// Reads an agent file (`agent.bin` of a run or a checkpoint) and rebuilds the agent.
+pub fn load_agent(path: &Path) -> Result<(AgentFile, Td3), CheckpointError> {
+    let file: AgentFile = decode(path, AGENT_MAGIC, "agent")?;
+    let agent = Td3::from_state(
+        file.config.agent.clone(),
+        file.obs_dim,
+        file.act_dim,
+        file.agent.clone(),
+    );
+    Ok((file, agent))
+}
+
+pub(super) fn write_resume(
+    path: &Path,
+    state: &LoopState,
+    replay: &ReplayBuffer,
+    with_replay: bool,
+) -> anyhow::Result<()> {
+    let view = LoopStateRef {
+        config: &state.config,
+        agent: &state.agent,
+        noise: &state.noise,
+        rng: &state.rng,
+        stats: &state.stats,
+        total_steps: state.total_steps,
+        replay: with_replay.then_some(replay),
+    };
+    write_atomic(path, &encode(RESUME_MAGIC, &view)?)
+}
+
+fn agent_file(state: &LoopState) -> AgentFile {
+    AgentFile {
+        config: state.config.clone(),
+        obs_dim: state.agent.actor.inputs,
+        act_dim: state.agent.actor.outputs(),
+        agent: state.agent.clone(),
+    }
+}
+
+/// A checkpoint at an episode count: agent, actor, statistics so far, learning curve.
+pub(super) fn write_checkpoint(dir: &Path, state: &LoopState) -> anyhow::Result<()> {
+    write_atomic(
+        &dir.join("agent.bin"),
+        &encode(AGENT_MAGIC, &agent_file(state))?,
+    )?;
+    write_json_atomic(
+        &dir.join("actor.json"),
+        &ActorFile::from_actor(&state.agent.actor),
+    )?;
+    write_json_atomic(&dir.join("stats.json"), &state.stats)?;
+    Ok(())
+}
+
+/// The final files of a run.
+pub(super) fn write_final(
+    files: &RunFiles,
+    state: &LoopState,
+    summary: &TrainSummary,
+) -> anyhow::Result<()> {
+    write_atomic(&files.agent(), &encode(AGENT_MAGIC, &agent_file(state))?)?;
+    write_json_atomic(
+        &files.dir.join("actor.json"),
+        &ActorFile::from_actor(&state.agent.actor),
+    )?;
+    write_atomic(&files.episodes_csv(), csv(&state.stats).as_bytes())?;
+    write_json_atomic(&files.summary(), summary)?;
+    learning_curve(&state.config, &state.stats).save(&files.dir.join("learning_curve.png"))?;
+    Ok(())
+}
+
+const CSV_HEADER: &str = "episode,episode_reward,episode_steps,average_reward,average_steps,total_agent_steps,episode_q0,discounted_return,eval_return,distance\n";
+
+fn csv_line(s: &EpisodeStats) -> String {
+    format!(
+        "{},{},{},{},{},{},{},{},{},{}\n",
+        s.episode,
+        s.episode_reward,
+        s.episode_steps,
+        s.average_reward,
+        s.average_steps,
+        s.total_agent_steps,
+        s.episode_q0,
+        s.discounted_return,
+        s.eval_return.map_or(String::new(), |e| e.to_string()),
+        s.distance
+    )
+}
+
+fn csv(stats: &[EpisodeStats]) -> String {
+    let mut text = CSV_HEADER.to_string();
+    stats.iter().for_each(|s| text.push_str(&csv_line(s)));
+    text
+}
+
+/// `episodes.csv`, appended one line per episode. Opening rewrites it (atomically) from the
+/// statistics of the state the run starts from, so a resumed run drops lines written after its
+/// resume state.
+pub(super) struct EpisodeLog {
+    file: File,
+}
+
+impl EpisodeLog {
+    pub(super) fn open(path: &Path, stats: &[EpisodeStats]) -> anyhow::Result<Self> {
+        write_atomic(path, csv(stats).as_bytes())?;
+        let file = OpenOptions::new()
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        Ok(Self { file })
+    }
+
+    pub(super) fn append(&mut self, s: &EpisodeStats) -> anyhow::Result<()> {
+        self.file
+            .write_all(csv_line(s).as_bytes())
+            .context("appending to episodes.csv")
+    }
+}
+
+/// EpisodeReward and AverageReward (top, with evaluations as markers) and EpisodeQ0 (bottom).
+pub fn learning_curve(config: &RunConfig, stats: &[EpisodeStats]) -> Figure {
+    let xy = |f: &dyn Fn(&EpisodeStats) -> f64| -> Vec<(f64, f64)> {
+        stats.iter().map(|s| (s.episode as f64, f(s))).collect()
+    };
+    let evals: Vec<(f64, f64)> = stats
+        .iter()
+        .filter_map(|s| s.eval_return.map(|e| (s.episode as f64, e)))
+        .collect();
+    let mut rewards = Panel {
+        title: format!(
+            "{} {} on {} (preset {}, seed {})",
+            match config.algorithm {
+                crate::agent::Algorithm::Ddpg => "DDPG",
+                crate::agent::Algorithm::Td3 => "TD3",
+            },
+            "training",
+            config.env.name(),
+            config.preset.name(),
+            config.train.seed
+        ),
+        x_label: "episode".into(),
+        y_label: "reward".into(),
+        series: vec![
+            Series::line("EpisodeReward", xy(&|s| s.episode_reward)),
+            Series::line(
+                format!(
+                    "AverageReward (window {})",
+                    config.train.score_averaging_window_length
+                ),
+                xy(&|s| s.average_reward),
+            ),
+        ],
+        hlines: Vec::new(),
+    };
+    if !evals.is_empty() {
+        rewards.series.push(Series {
+            label: "greedy evaluation".into(),
+            points: evals,
+            markers: true,
+            ..Series::default()
+        });
+    }
+    let q0 = Panel {
+        title:
+            "EpisodeQ0 (critic estimate at the first observation) vs the actual discounted return"
+                .into(),
+        x_label: "episode".into(),
+        y_label: "discounted return".into(),
+        series: vec![
+            Series::line("EpisodeQ0", xy(&|s| s.episode_q0)),
+            Series::line("actual discounted return", xy(&|s| s.discounted_return)),
+        ],
+        hlines: Vec::new(),
+    };
+    Figure::stacked(vec![rewards, q0])
+}

@@ -1,0 +1,502 @@
+//! The training loop: one linear loop with MATLAB `rlTrainingOptions` semantics.
+//!
+//! Per episode: reset the plant (seed from the run seed and the episode index) and the noise,
+//! record EpisodeQ0, then per step: act (uniform random during warm-up, else actor + noise),
+//! step the plant, store the transition (terminated vs truncated), update the agent. After the
+//! episode: statistics, stop criteria, evaluation, checkpoints, resume state.
+//!
+//! Output directory: `options.json` (the resolved options), `episodes.csv`, `summary.json`,
+//! `learning_curve.png`, `actor.json` (the final actor, row-major `[out][in]` layers),
+//! `checkpoints/episode-N/` (at the requested counts), `resume/state.bin` (exact resume).
+
+mod checkpoint;
+mod options;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rand::RngExt;
+use rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+pub use checkpoint::{ActorFile, ActorLayer, CheckpointError, load_agent, load_resume};
+pub use options::{RunConfig, StopCriterion, TrainOptions};
+
+use crate::agent::Td3;
+use crate::env::{Env, EnvError};
+use crate::noise::Noise;
+use crate::progress::Progress;
+use crate::replay::ReplayBuffer;
+
+/// The run's random number generator (minibatches, exploration, warm-up actions, smoothing).
+pub type RunRng = rand_pcg::Pcg64Mcg;
+
+/// Statistics of one episode (MATLAB `train` output fields).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStats {
+    /// 1-based episode index. MATLAB `EpisodeIndex`.
+    pub episode: usize,
+    /// Sum of rewards. MATLAB `EpisodeReward`.
+    pub episode_reward: f64,
+    /// Steps taken. MATLAB `EpisodeSteps`.
+    pub episode_steps: usize,
+    /// Mean EpisodeReward of the last `min(k, window)` episodes. MATLAB `AverageReward`.
+    pub average_reward: f64,
+    /// Mean EpisodeSteps over the same window. MATLAB `AverageSteps`.
+    pub average_steps: f64,
+    /// Steps since the start of training. MATLAB `TotalAgentSteps`.
+    pub total_agent_steps: u64,
+    /// The critic's estimate at the first observation with the actor's action (min over the
+    /// critics). MATLAB `EpisodeQ0`.
+    pub episode_q0: f64,
+    /// The episode's actual discounted return `sum_t gamma^t r_t` (gamma = the agent's
+    /// `discount_factor`): what EpisodeQ0 estimates, so `episode_q0 - discounted_return` is the
+    /// critic's overestimation at the start state (for the exploring policy; a truncated
+    /// episode's tail beyond the limit is not in it).
+    pub discounted_return: f64,
+    /// Mean greedy return on the evaluation seeds, when evaluated after this episode.
+    pub eval_return: Option<f64>,
+    /// Forward distance of the episode, metres (plants that travel).
+    pub distance: f64,
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainSummary {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Total agent steps.
+    pub total_agent_steps: u64,
+    /// Gradient updates.
+    pub updates: u64,
+    /// AverageReward after the last episode.
+    pub final_average_reward: f64,
+    /// EpisodeQ0 of the last episode.
+    pub final_episode_q0: f64,
+    /// Last evaluation's mean return, if any.
+    pub final_eval_return: Option<f64>,
+    /// Why training stopped.
+    pub stopped_by: String,
+    /// Wall time of this process's part of the run, s (not part of the determinism contract).
+    pub wall_seconds: f64,
+    /// Agent steps per second in this process.
+    pub steps_per_second: f64,
+}
+
+/// Result of a greedy evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    /// Return of each episode.
+    pub returns: Vec<f64>,
+    /// Steps of each episode.
+    pub steps: Vec<usize>,
+    /// Forward distance of each episode, metres.
+    pub distances: Vec<f64>,
+    /// Mean return.
+    pub mean_return: f64,
+    /// Population standard deviation of the returns.
+    pub std_return: f64,
+    /// Mean distance.
+    pub mean_distance: f64,
+    /// Mean steps per episode.
+    pub mean_steps: f64,
+}
+
+/// Training failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrainError {
+    /// An option is out of range.
+    #[error("invalid option: {0}")]
+    Options(String),
+    /// The plant refused a call.
+    #[error("plant error: {0}")]
+    Env(#[from] EnvError),
+    /// Reading or writing run files failed.
+    #[error("{0}")]
+    Io(String),
+    /// A resume or checkpoint file is unusable.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+}
+
+/// How `run` starts.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// A new run; the output directory must not hold a run already.
+    Fresh,
+    /// Continue the run in the output directory from its resume state.
+    Resume,
+}
+
+/// Everything that changes during training and is saved for an exact resume.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LoopState {
+    /// The configuration of the run (checked on resume).
+    pub config: RunConfig,
+    /// The agent's networks and optimizers.
+    pub agent: crate::agent::Td3State,
+    /// Exploration noise process.
+    pub noise: Noise,
+    /// The run's RNG.
+    pub rng: RunRng,
+    /// Statistics of every episode so far.
+    pub stats: Vec<EpisodeStats>,
+    /// Agent steps so far.
+    pub total_steps: u64,
+    /// The replay buffer (absent when `resume_with_replay` is off).
+    pub replay: Option<ReplayBuffer>,
+}
+
+/// Seed of episode `episode` (1-based) of a run: SplitMix64 of the pair, so that every
+/// episode's start is fixed by the run seed alone.
+pub fn episode_seed(run_seed: u64, episode: usize) -> u64 {
+    splitmix64(run_seed ^ splitmix64(episode as u64))
+}
+
+/// Seeds of the greedy evaluation episodes: the same for every run and every checkpoint.
+pub fn eval_seeds(n: usize) -> Vec<u64> {
+    (0..n as u64).map(|i| splitmix64(0x5EED_E7A1 + i)).collect()
+}
+
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Runs the greedy policy of `agent` for one episode per seed; at most `max_steps` steps each
+/// (0 = the plant's limit).
+pub fn evaluate<E: Env + ?Sized>(
+    agent: &mut Td3,
+    env: &mut E,
+    seeds: &[u64],
+    max_steps: usize,
+) -> Result<EvalResult, EnvError> {
+    let spec = env.spec().clone();
+    let limit = if max_steps == 0 {
+        spec.max_steps
+    } else {
+        max_steps.min(spec.max_steps)
+    };
+    let mut obs = vec![0.0; spec.obs_dim()];
+    let mut action = vec![0.0; spec.act_dim()];
+    let (mut returns, mut distances, mut all_steps) = (Vec::new(), Vec::new(), Vec::new());
+    for &seed in seeds {
+        env.reset(seed, &mut obs)?;
+        let mut ret = 0.0f64;
+        let mut steps = 0;
+        while steps < limit {
+            agent.act(&obs, &mut action);
+            let step = env.step(&action, &mut obs)?;
+            steps += 1;
+            ret += f64::from(step.reward);
+            if step.done() {
+                break;
+            }
+        }
+        returns.push(ret);
+        all_steps.push(steps);
+        distances.push(f64::from(env.distance()));
+    }
+    let n = returns.len().max(1) as f64;
+    let mean_return = returns.iter().sum::<f64>() / n;
+    let std_return = (returns
+        .iter()
+        .map(|r| (r - mean_return).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let mean_distance = distances.iter().sum::<f64>() / n;
+    let mean_steps = all_steps.iter().sum::<usize>() as f64 / n;
+    Ok(EvalResult {
+        returns,
+        steps: all_steps,
+        distances,
+        mean_return,
+        std_return,
+        mean_distance,
+        mean_steps,
+    })
+}
+
+/// Mean of the last `min(k, window)` values (MATLAB `computeMetrics`).
+fn window_mean(values: impl DoubleEndedIterator<Item = f64>, window: usize) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for v in values.rev().take(window) {
+        sum += v;
+        n += 1;
+    }
+    sum / n.max(1) as f64
+}
+
+fn io_err(e: anyhow::Error) -> TrainError {
+    TrainError::Io(format!("{e:#}"))
+}
+
+/// The files of a run directory.
+#[derive(Clone, Debug)]
+pub struct RunFiles {
+    /// The directory.
+    pub dir: PathBuf,
+}
+
+impl RunFiles {
+    /// `options.json`.
+    pub fn options(&self) -> PathBuf {
+        self.dir.join("options.json")
+    }
+    /// `episodes.csv`.
+    pub fn episodes_csv(&self) -> PathBuf {
+        self.dir.join("episodes.csv")
+    }
+    /// `summary.json`.
+    pub fn summary(&self) -> PathBuf {
+        self.dir.join("summary.json")
+    }
+    /// `resume/state.bin`.
+    pub fn resume_state(&self) -> PathBuf {
+        self.dir.join("resume").join("state.bin")
+    }
+    /// `agent.bin` (the final agent).
+    pub fn agent(&self) -> PathBuf {
+        self.dir.join("agent.bin")
+    }
+    /// `checkpoints/episode-N`.
+    pub fn checkpoint(&self, episode: usize) -> PathBuf {
+        self.dir
+            .join("checkpoints")
+            .join(format!("episode-{episode}"))
+    }
+}
+
+/// Trains an agent on `env` with `config`, writing everything into `out_dir`; `start` says
+/// whether to continue the run found there. The loop is single-threaded unless `threads` is 2
+/// (twin critics side by side; the same numbers).
+pub fn run<E: Env + ?Sized>(
+    config: &RunConfig,
+    env: &mut E,
+    out_dir: &Path,
+    start: Start,
+    threads: usize,
+    progress: &mut Progress,
+) -> Result<TrainSummary, TrainError> {
+    config.validate().map_err(TrainError::Options)?;
+    let spec = env.spec().clone();
+    let (obs_dim, act_dim) = (spec.obs_dim(), spec.act_dim());
+    let files = RunFiles {
+        dir: out_dir.to_path_buf(),
+    };
+    let opts = &config.train;
+
+    // Fresh state, or the saved one.
+    let mut state = match start {
+        Start::Fresh => {
+            if files.resume_state().exists() || files.summary().exists() {
+                return Err(TrainError::Io(format!(
+                    "{} already holds a run: use --resume to continue it or choose another --out",
+                    out_dir.display()
+                )));
+            }
+            let mut rng = RunRng::seed_from_u64(opts.seed);
+            let agent = Td3::new(config.agent.clone(), obs_dim, act_dim, &mut rng);
+            LoopState {
+                config: config.clone(),
+                agent: agent.state().clone(),
+                noise: Noise::new(config.agent.exploration, act_dim, spec.sample_time),
+                rng,
+                stats: Vec::new(),
+                total_steps: 0,
+                replay: Some(ReplayBuffer::new(
+                    config.agent.experience_buffer_length,
+                    obs_dim,
+                    act_dim,
+                )),
+            }
+        }
+        Start::Resume => {
+            let saved = load_resume(&files.resume_state())?;
+            if !saved.config.same_run_as(config) {
+                return Err(CheckpointError::ConfigMismatch(files.resume_state()).into());
+            }
+            // The budget, checkpoints and resume cadence may have changed: from now on the
+            // given options are the run's.
+            LoopState {
+                config: config.clone(),
+                ..saved
+            }
+        }
+    };
+    crate::io::write_json_atomic(&files.options(), config).map_err(io_err)?;
+
+    let mut agent = Td3::from_state(config.agent.clone(), obs_dim, act_dim, state.agent.clone());
+    agent.set_threads(threads).map_err(TrainError::Options)?;
+    let mut replay = state.replay.take().unwrap_or_else(|| {
+        ReplayBuffer::new(config.agent.experience_buffer_length, obs_dim, act_dim)
+    });
+    let mut log =
+        checkpoint::EpisodeLog::open(&files.episodes_csv(), &state.stats).map_err(io_err)?;
+
+    let limit = if opts.max_steps_per_episode == 0 {
+        spec.max_steps
+    } else {
+        opts.max_steps_per_episode.min(spec.max_steps)
+    };
+    let seeds = eval_seeds(opts.eval_episodes);
+    let mut obs = vec![0.0f32; obs_dim];
+    let mut next_obs = vec![0.0f32; obs_dim];
+    let mut action = vec![0.0f32; act_dim];
+    let t0 = Instant::now();
+    let steps_at_start = state.total_steps;
+    let mut last_resume = Instant::now();
+    let mut stopped_by = "MaxEpisodes".to_string();
+    let first_episode = state.stats.len() + 1;
+    progress.update(state.stats.len() as u64, "");
+
+    for episode in first_episode..=opts.max_episodes {
+        // Reset the plant and the exploration noise; record EpisodeQ0.
+        env.reset(episode_seed(opts.seed, episode), &mut obs)?;
+        state.noise.reset();
+        let episode_q0 = f64::from(agent.q0(&obs));
+        let mut episode_reward = 0.0f64;
+        let mut discounted_return = 0.0f64;
+        let mut discount = 1.0f64;
+        let gamma = f64::from(config.agent.discount_factor);
+        let mut steps = 0;
+        while steps < limit {
+            // Act: uniform random during warm-up, else the actor plus exploration noise.
+            if state.total_steps < opts.warmup_steps as u64 {
+                action
+                    .iter_mut()
+                    .for_each(|a| *a = state.rng.random_range(-1.0f32..1.0));
+            } else {
+                agent.act(&obs, &mut action);
+                state.noise.perturb(&mut state.rng, &mut action);
+            }
+            // Step the plant; reaching the loop's step limit is a truncation (bootstrap).
+            let step = env.step(&action, &mut next_obs)?;
+            steps += 1;
+            state.total_steps += 1;
+            episode_reward += f64::from(step.reward);
+            discounted_return += discount * f64::from(step.reward);
+            discount *= gamma;
+            replay.push(&obs, &action, step.reward, &next_obs, step.terminated);
+            // Update once per step once warm-up is over and a minibatch is stored.
+            if state.total_steps > opts.warmup_steps as u64
+                && replay.len() >= config.agent.mini_batch_size
+            {
+                agent.update(&replay, &mut state.rng);
+            }
+            std::mem::swap(&mut obs, &mut next_obs);
+            if step.done() {
+                break;
+            }
+        }
+
+        // Episode statistics (MATLAB's running averages over the last min(k, N) episodes).
+        let window = opts.score_averaging_window_length;
+        let rewards = state
+            .stats
+            .iter()
+            .map(|s| s.episode_reward)
+            .chain([episode_reward]);
+        let average_reward = window_mean(rewards, window);
+        let steps_hist = state
+            .stats
+            .iter()
+            .map(|s| s.episode_steps as f64)
+            .chain([steps as f64]);
+        let average_steps = window_mean(steps_hist, window);
+        let distance = f64::from(env.distance());
+        let eval_return = if opts.eval_every_episodes > 0 && episode % opts.eval_every_episodes == 0
+        {
+            Some(evaluate(&mut agent, env, &seeds, opts.max_steps_per_episode)?.mean_return)
+        } else {
+            None
+        };
+        let stats = EpisodeStats {
+            episode,
+            episode_reward,
+            episode_steps: steps,
+            average_reward,
+            average_steps,
+            total_agent_steps: state.total_steps,
+            episode_q0,
+            discounted_return,
+            eval_return,
+            distance,
+        };
+        log.append(&stats).map_err(io_err)?;
+        state.stats.push(stats.clone());
+        let rate =
+            (state.total_steps - steps_at_start) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        progress.update(
+            episode as u64,
+            format!(
+                "avg reward {average_reward:.1}, Q0 {episode_q0:.1}, {rate:.0} steps/s{}",
+                eval_return.map_or(String::new(), |e| format!(", eval {e:.1}"))
+            ),
+        );
+
+        // Stop criteria (checked after every episode).
+        let value = match opts.stop_training_criteria {
+            StopCriterion::None => f64::NEG_INFINITY,
+            StopCriterion::AverageReward => average_reward,
+            StopCriterion::EpisodeReward => episode_reward,
+            StopCriterion::AverageSteps => average_steps,
+            StopCriterion::GlobalStepCount => state.total_steps as f64,
+            StopCriterion::EpisodeCount => episode as f64,
+        };
+        let stop =
+            opts.stop_training_criteria != StopCriterion::None && value >= opts.stop_training_value;
+
+        // Checkpoints at the requested episode counts.
+        if opts.checkpoints.contains(&episode) {
+            state.agent = agent.state().clone();
+            checkpoint::write_checkpoint(&files.checkpoint(episode), &state).map_err(io_err)?;
+        }
+        // Resume state: by episode count, by time, and at the end.
+        let last = stop || episode == opts.max_episodes;
+        let by_count = opts.resume_every_episodes > 0 && episode % opts.resume_every_episodes == 0;
+        let by_time = opts.resume_every_secs > 0.0
+            && last_resume.elapsed().as_secs_f64() >= opts.resume_every_secs;
+        if by_count || by_time || last {
+            state.agent = agent.state().clone();
+            checkpoint::write_resume(
+                &files.resume_state(),
+                &state,
+                &replay,
+                opts.resume_with_replay,
+            )
+            .map_err(io_err)?;
+            last_resume = Instant::now();
+        }
+        if stop {
+            stopped_by = format!(
+                "{:?} >= {}",
+                opts.stop_training_criteria, opts.stop_training_value
+            );
+            break;
+        }
+    }
+    progress.finish();
+
+    // Final files: the agent, the actor, the logs, the learning curve, the summary.
+    state.agent = agent.state().clone();
+    let wall = t0.elapsed().as_secs_f64();
+    let last = state.stats.last();
+    let summary = TrainSummary {
+        episodes: state.stats.len(),
+        total_agent_steps: state.total_steps,
+        updates: state.agent.updates,
+        final_average_reward: last.map_or(0.0, |s| s.average_reward),
+        final_episode_q0: last.map_or(0.0, |s| s.episode_q0),
+        final_eval_return: state.stats.iter().rev().find_map(|s| s.eval_return),
+        stopped_by,
+        wall_seconds: wall,
+        steps_per_second: (state.total_steps - steps_at_start) as f64 / wall.max(1e-9),
+    };
+    checkpoint::write_final(&files, &state, &summary).map_err(io_err)?;
+    Ok(summary)
+}

@@ -1,0 +1,176 @@
+//! The training loop end to end on Pendulum-v1: same seed same bytes, a killed run resumed gives
+//! the curve of an uninterrupted one, checkpoints at the requested episodes, and TD3 learns on a
+//! small budget.
+
+use std::path::Path;
+
+use rlfc_host_sim::agent::{Algorithm, Preset};
+use rlfc_host_sim::env::EnvKind;
+use rlfc_host_sim::env::pendulum::Pendulum;
+use rlfc_host_sim::progress::Progress;
+use rlfc_host_sim::train::{self, RunConfig, Start, eval_seeds, evaluate, load_agent};
+
+/// A small, fast TD3 configuration (RLtools' benchmark shape, narrower nets).
+fn tiny(algorithm: Algorithm, episodes: usize) -> RunConfig {
+    let mut c = RunConfig::preset(EnvKind::Pendulum, algorithm, Preset::Rltools);
+    c.agent.actor_hidden = vec![16, 16];
+    c.agent.critic_hidden = vec![16, 16];
+    c.agent.mini_batch_size = 32;
+    c.train.max_episodes = episodes;
+    c.train.warmup_steps = 100;
+    c.train.seed = 7;
+    c
+}
+
+fn run(config: &RunConfig, dir: &Path, start: Start) -> train::TrainSummary {
+    let mut env = Pendulum::new();
+    train::run(config, &mut env, dir, start, 1, &mut Progress::hidden()).unwrap()
+}
+
+/// Asserts two files have the same bytes (without printing them).
+fn same(a: &Path, b: &Path) -> bool {
+    read(a) == read(b)
+}
+
+fn read(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}
+
+#[test]
+fn two_runs_with_one_seed_write_identical_logs_and_agents() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tiny(Algorithm::Td3, 3);
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run(&config, &a, Start::Fresh);
+    run(&config, &b, Start::Fresh);
+    for file in ["episodes.csv", "agent.bin", "actor.json", "options.json"] {
+        assert!(same(&a.join(file), &b.join(file)), "{file} differs");
+    }
+    // A different seed is a different run.
+    let mut other = config.clone();
+    other.train.seed = 8;
+    let c = tmp.path().join("c");
+    run(&other, &c, Start::Fresh);
+    assert!(!same(&a.join("episodes.csv"), &c.join("episodes.csv")));
+}
+
+#[test]
+fn two_threads_give_the_same_bytes_as_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tiny(Algorithm::Td3, 2);
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run(&config, &a, Start::Fresh);
+    let mut env = Pendulum::new();
+    train::run(
+        &config,
+        &mut env,
+        &b,
+        Start::Fresh,
+        2,
+        &mut Progress::hidden(),
+    )
+    .unwrap();
+    assert!(same(&a.join("agent.bin"), &b.join("agent.bin")));
+}
+
+#[test]
+fn a_killed_and_resumed_run_continues_the_same_curve() {
+    let tmp = tempfile::tempdir().unwrap();
+    let full = tiny(Algorithm::Td3, 5);
+    let whole = tmp.path().join("whole");
+    run(&full, &whole, Start::Fresh);
+
+    // The same run stopped after 2 episodes with its resume state written...
+    let parts = tmp.path().join("parts");
+    let mut first = full.clone();
+    first.train.max_episodes = 2;
+    run(&first, &parts, Start::Fresh);
+    // ... then "killed" later: lines for episodes the resume state does not hold, and no
+    // summary, as a crash between two resume writes leaves them.
+    let csv = parts.join("episodes.csv");
+    let mut text = String::from_utf8(read(&csv)).unwrap();
+    text.push_str("3,-1,200,-1,200,600,0,0,,0\n");
+    std::fs::write(&csv, text).unwrap();
+    std::fs::remove_file(parts.join("summary.json")).unwrap();
+
+    // A fresh start on a run directory is refused; a resume continues it.
+    let mut env = Pendulum::new();
+    let err = train::run(
+        &full,
+        &mut env,
+        &parts,
+        Start::Fresh,
+        1,
+        &mut Progress::hidden(),
+    );
+    assert!(err.unwrap_err().to_string().contains("--resume"));
+    let summary = run(&full, &parts, Start::Resume);
+    assert_eq!(summary.episodes, 5);
+    assert_eq!(
+        String::from_utf8(read(&whole.join("episodes.csv"))).unwrap(),
+        String::from_utf8(read(&csv)).unwrap()
+    );
+    assert!(same(&whole.join("agent.bin"), &parts.join("agent.bin")));
+
+    // Other options are refused on resume.
+    let mut changed = full.clone();
+    changed.agent.discount_factor = 0.9;
+    let err = train::run(
+        &changed,
+        &mut env,
+        &parts,
+        Start::Resume,
+        1,
+        &mut Progress::hidden(),
+    );
+    assert!(err.unwrap_err().to_string().contains("other options"));
+}
+
+#[test]
+fn checkpoints_are_kept_at_the_requested_episodes_and_load_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = tiny(Algorithm::Ddpg, 3);
+    config.train.checkpoints = vec![1, 3];
+    let dir = tmp.path().join("run");
+    run(&config, &dir, Start::Fresh);
+    assert!(!dir.join("checkpoints/episode-2").exists());
+    for episode in [1, 3] {
+        let cp = dir.join(format!("checkpoints/episode-{episode}"));
+        let stats: Vec<train::EpisodeStats> =
+            serde_json::from_slice(&read(&cp.join("stats.json"))).unwrap();
+        assert_eq!(stats.len(), episode);
+        let (file, mut agent) = load_agent(&cp.join("agent.bin")).unwrap();
+        assert_eq!(file.agent.critics.len(), 1, "DDPG has one critic");
+        let mut env = Pendulum::new();
+        let eval = evaluate(&mut agent, &mut env, &eval_seeds(2), 0).unwrap();
+        assert_eq!(eval.steps, vec![200, 200]);
+        assert!(eval.mean_return.is_finite());
+    }
+    // The last checkpoint is the final agent.
+    assert!(same(
+        &dir.join("checkpoints/episode-3/agent.bin"),
+        &dir.join("agent.bin")
+    ));
+}
+
+/// TD3 learns to swing up and hold the pendulum: RLtools' configuration (64-64, batch 100,
+/// buffer 1e4) for 40 episodes (8,000 steps). The untrained actor scores about -1300 on these
+/// seeds (`rlfc eval` after a 1-episode run without updates); this run about -195.
+#[test]
+fn td3_learns_pendulum_on_a_small_budget() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    config.train.max_episodes = 40;
+    config.train.seed = 1;
+    let dir = tmp.path().join("run");
+    run(&config, &dir, Start::Fresh);
+    let (_, mut agent) = load_agent(&dir.join("agent.bin")).unwrap();
+    let mut env = Pendulum::new();
+    let eval = evaluate(&mut agent, &mut env, &eval_seeds(10), 0).unwrap();
+    assert!(
+        eval.mean_return > -400.0,
+        "greedy return {:.1} on 10 seeds: {:?}",
+        eval.mean_return,
+        eval.returns
+    );
+}
