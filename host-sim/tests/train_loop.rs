@@ -174,3 +174,20 @@ fn td3_learns_pendulum_on_a_small_budget() {
         eval.returns
     );
 }
+
+#[test]
+fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    run(&tiny(Algorithm::Td3, 2), &dir, Start::Fresh);
+    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfc")).unwrap();
+    assert_eq!((policy.observations(), policy.actions()), (3, 1));
+    let (_, mut agent) = load_agent(&dir.join("agent.bin")).unwrap();
+    let obs: Vec<f32> = (0..300)
+        .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+        .collect();
+    let parity =
+        rlfc_host_sim::policy::compare_forward(&policy, &obs, |o, a| agent.act(o, a)).unwrap();
+    assert_eq!(parity.samples, 100);
+    assert!(parity.max_abs < 1e-5, "{parity:?}");
+}

@@ -17,7 +17,9 @@ use crate::io::{write_atomic, write_json_atomic};
 use crate::nn::{Activation, Mlp};
 use crate::noise::Noise;
 use crate::plot::{Figure, Panel, Series};
+use crate::policy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
 use crate::replay::ReplayBuffer;
+use rlfc_core::policy::Activation as PolicyActivation;
 
 const RESUME_MAGIC: &[u8; 8] = b"RLFCRES1";
 const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT1";
@@ -128,6 +130,73 @@ impl ActorFile {
     }
 }
 
+impl ActorFile {
+    /// The policy builder's description of this actor (issue #3's host builder, in
+    /// [`crate::policy`]): the same row-major `[outputs][inputs]` layers, identity
+    /// normalization and scaling (actions stay in `[-1, 1]`; the plant scales them).
+    pub fn to_policy_desc(&self, metadata: ActorMetadata) -> ActorDesc {
+        let layers = self
+            .layers
+            .iter()
+            .map(|l| {
+                DenseLayer::new(
+                    l.inputs,
+                    l.outputs,
+                    l.weights.clone(),
+                    l.bias.clone(),
+                    match l.activation {
+                        Activation::Identity => PolicyActivation::Identity,
+                        Activation::Relu => PolicyActivation::Relu,
+                        Activation::Tanh => PolicyActivation::Tanh,
+                    },
+                )
+            })
+            .collect();
+        ActorDesc {
+            metadata,
+            ..ActorDesc::new(layers)
+        }
+    }
+}
+
+/// The f32 policy file (`policy.rlfc`, format of [`rlfc_core::policy`]) of the actor in `state`,
+/// with the run's plant names, algorithm, episode count and seed in its metadata.
+pub fn policy_file(
+    config: &RunConfig,
+    actor: &Mlp,
+    episodes: usize,
+    spec: Option<&crate::env::EnvSpec>,
+) -> Result<Vec<u8>, crate::policy::PolicyBuildError> {
+    let metadata = ActorMetadata {
+        name: format!("{} {}", config.env.name(), config.preset.name()),
+        algorithm: match config.algorithm {
+            crate::agent::Algorithm::Ddpg => "ddpg".into(),
+            crate::agent::Algorithm::Td3 => "td3".into(),
+        },
+        episodes: episodes as u64,
+        seed: config.train.seed,
+        observation_names: spec.map_or_else(Vec::new, |s| s.observations.clone()),
+        action_names: spec.map_or_else(Vec::new, |s| s.actions.clone()),
+    };
+    encode_f32(&ActorFile::from_actor(actor).to_policy_desc(metadata))
+}
+
+/// Writes `policy.rlfc` into `dir`. A policy the file format cannot hold (e.g. more layers than
+/// it takes) is reported on stderr and skipped: it must not end a long training run.
+fn write_policy(
+    dir: &Path,
+    state: &LoopState,
+    spec: Option<&crate::env::EnvSpec>,
+) -> anyhow::Result<()> {
+    match policy_file(&state.config, &state.agent.actor, state.stats.len(), spec) {
+        Ok(bytes) => write_atomic(&dir.join("policy.rlfc"), &bytes),
+        Err(e) => {
+            eprintln!("warning: no policy.rlfc in {}: {e}", dir.display());
+            Ok(())
+        }
+    }
+}
+
 fn encode<T: Serialize + ?Sized>(magic: &[u8; 8], value: &T) -> anyhow::Result<Vec<u8>> {
     let mut bytes = magic.to_vec();
     bytes.extend(postcard::to_allocvec(value).context("encoding")?);
@@ -197,11 +266,16 @@ fn agent_file(state: &LoopState) -> AgentFile {
 }
 
 /// A checkpoint at an episode count: agent, actor, statistics so far, learning curve.
-pub(super) fn write_checkpoint(dir: &Path, state: &LoopState) -> anyhow::Result<()> {
+pub(super) fn write_checkpoint(
+    dir: &Path,
+    state: &LoopState,
+    spec: &crate::env::EnvSpec,
+) -> anyhow::Result<()> {
     write_atomic(
         &dir.join("agent.bin"),
         &encode(AGENT_MAGIC, &agent_file(state))?,
     )?;
+    write_policy(dir, state, Some(spec))?;
     write_json_atomic(
         &dir.join("actor.json"),
         &ActorFile::from_actor(&state.agent.actor),
@@ -215,8 +289,10 @@ pub(super) fn write_final(
     files: &RunFiles,
     state: &LoopState,
     summary: &TrainSummary,
+    spec: &crate::env::EnvSpec,
 ) -> anyhow::Result<()> {
     write_atomic(&files.agent(), &encode(AGENT_MAGIC, &agent_file(state))?)?;
+    write_policy(&files.dir, state, Some(spec))?;
     write_json_atomic(
         &files.dir.join("actor.json"),
         &ActorFile::from_actor(&state.agent.actor),

@@ -7,6 +7,7 @@
 //!
 //! Output directory: `options.json` (the resolved options), `episodes.csv`, `summary.json`,
 //! `learning_curve.png`, `actor.json` (the final actor, row-major `[out][in]` layers),
+//! `policy.rlfc` (the actor as an f32 policy file, `rlfc_core::policy`), `agent.bin`,
 //! `checkpoints/episode-N/` (at the requested counts), `resume/state.bin` (exact resume).
 
 mod checkpoint;
@@ -19,7 +20,10 @@ use rand::RngExt;
 use rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-pub use checkpoint::{ActorFile, ActorLayer, CheckpointError, load_agent, load_resume};
+pub use checkpoint::{
+    ActorFile, ActorLayer, AgentFile, CheckpointError, learning_curve, load_agent, load_resume,
+    policy_file,
+};
 pub use options::{RunConfig, StopCriterion, TrainOptions};
 
 use crate::agent::Td3;
@@ -454,7 +458,8 @@ pub fn run<E: Env + ?Sized>(
         // Checkpoints at the requested episode counts.
         if opts.checkpoints.contains(&episode) {
             state.agent = agent.state().clone();
-            checkpoint::write_checkpoint(&files.checkpoint(episode), &state).map_err(io_err)?;
+            checkpoint::write_checkpoint(&files.checkpoint(episode), &state, &spec)
+                .map_err(io_err)?;
         }
         // Resume state: by episode count, by time, and at the end.
         let last = stop || episode == opts.max_episodes;
@@ -497,6 +502,6 @@ pub fn run<E: Env + ?Sized>(
         wall_seconds: wall,
         steps_per_second: (state.total_steps - steps_at_start) as f64 / wall.max(1e-9),
     };
-    checkpoint::write_final(&files, &state, &summary).map_err(io_err)?;
+    checkpoint::write_final(&files, &state, &summary, &spec).map_err(io_err)?;
     Ok(summary)
 }
