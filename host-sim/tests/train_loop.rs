@@ -191,3 +191,33 @@ fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
     assert_eq!(parity.samples, 100);
     assert!(parity.max_abs < 1e-5, "{parity:?}");
 }
+
+#[test]
+fn the_loop_trains_the_biped_with_the_matlab_preset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = RunConfig::preset(EnvKind::Biped, Algorithm::Td3, Preset::MatlabBiped);
+    config.agent.actor_hidden = vec![16, 16];
+    config.agent.critic_hidden = vec![16, 16];
+    config.agent.mini_batch_size = 16;
+    config.train.max_episodes = 2;
+    config.train.max_steps_per_episode = 40;
+    config.train.checkpoints = vec![1];
+    let dir = tmp.path().join("run");
+    let mut env = rlfc_host_sim::env::make(EnvKind::Biped).unwrap();
+    let summary = train::run(
+        &config,
+        env.as_mut(),
+        &dir,
+        Start::Fresh,
+        1,
+        &mut Progress::hidden(),
+    )
+    .unwrap();
+    assert_eq!(summary.episodes, 2);
+    assert!(summary.updates > 0);
+    let stats: Vec<train::EpisodeStats> =
+        serde_json::from_slice(&read(&dir.join("checkpoints/episode-1/stats.json"))).unwrap();
+    assert!(stats[0].episode_steps <= 40 && stats[0].episode_q0.is_finite());
+    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfc")).unwrap();
+    assert_eq!((policy.observations(), policy.actions()), (29, 6));
+}

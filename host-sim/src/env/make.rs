@@ -2,8 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Env;
+use super::biped::{Biped, BipedOptions};
 use super::pendulum::Pendulum;
+use super::{Env, EnvError};
 
 /// The plants `rlfc train --env` knows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -11,7 +12,7 @@ use super::pendulum::Pendulum;
 pub enum EnvKind {
     /// Gymnasium's Pendulum-v1 (the validation plant).
     Pendulum,
-    /// The planar walking biped of MATLAB's example (issue #5).
+    /// The planar walking biped of MATLAB's example (issue #5), default options.
     Biped,
 }
 
@@ -29,17 +30,19 @@ impl EnvKind {
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum MakeError {
-    /// The plant exists by name but is not in this build yet.
-    #[error("the {0} plant is not built yet (issue #5); available: pendulum")]
-    NotBuilt(&'static str),
+    /// The plant refused its options.
+    #[error("building the {0} plant: {1}")]
+    Options(&'static str, EnvError),
 }
 
-/// Builds a plant, ready for `reset`. Every run gets its own instance, so runs can live on
-/// separate threads.
+/// Builds a plant with its default options, ready for `reset`. Every run gets its own instance,
+/// so runs can live on separate threads.
 pub fn make(kind: EnvKind) -> Result<Box<dyn Env + Send>, MakeError> {
     match kind {
         EnvKind::Pendulum => Ok(Box::new(Pendulum::new())),
-        EnvKind::Biped => Err(MakeError::NotBuilt("biped")),
+        EnvKind::Biped => Biped::new(BipedOptions::default())
+            .map(|b| Box::new(b) as Box<dyn Env + Send>)
+            .map_err(|e| MakeError::Options("biped", e)),
     }
 }
 
@@ -48,10 +51,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn pendulum_is_built_and_biped_says_why_not() {
+    fn every_plant_is_built_with_its_dimensions() {
         let env = make(EnvKind::Pendulum).unwrap();
-        assert_eq!(env.spec().obs_dim(), 3);
-        let err = make(EnvKind::Biped).err().unwrap();
-        assert!(err.to_string().contains("not built yet"));
+        assert_eq!((env.spec().obs_dim(), env.spec().act_dim()), (3, 1));
+        let env = make(EnvKind::Biped).unwrap();
+        assert_eq!((env.spec().obs_dim(), env.spec().act_dim()), (29, 6));
     }
 }
