@@ -219,5 +219,9 @@ fn the_loop_trains_the_biped_with_the_matlab_preset() {
         serde_json::from_slice(&read(&dir.join("checkpoints/episode-1/stats.json"))).unwrap();
     assert!(stats[0].episode_steps <= 40 && stats[0].episode_q0.is_finite());
     let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfc")).unwrap();
-    assert_eq!((policy.observations(), policy.actions()), (29, 6));
+    let spec = env.spec();
+    assert_eq!(
+        (policy.observations(), policy.actions()),
+        (spec.obs_dim(), spec.act_dim())
+    );
 }
