@@ -6,6 +6,7 @@
 pub mod agent;
 pub mod cli;
 pub mod env;
+pub mod hil;
 pub mod io;
 pub mod nn;
 pub mod noise;

@@ -254,6 +254,15 @@ mod tests {
         out[..n].to_vec()
     }
 
+    #[test]
+    fn a_tick_frame_is_the_bytes_docs_firmware_md_shows() {
+        // postcard 03 05, CRC-32C 0xF077CB57 little-endian, COBS, delimiters.
+        assert_eq!(
+            frame(&Message::Tick(Tick { seq: 5 })),
+            [0x00, 0x07, 0x03, 0x05, 0x57, 0xCB, 0x77, 0xF0, 0x00]
+        );
+    }
+
     fn observation(seq: u32, values: &[f32]) -> Message {
         Message::Observation(Observation {
             seq,
