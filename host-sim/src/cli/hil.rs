@@ -17,6 +17,8 @@ use rlfc_firmware_sim::{
 };
 use serde::Serialize;
 
+use crate::env::biped::{Biped, BipedOptions};
+use crate::hil::EnvPlant;
 use crate::io::write_json_atomic;
 
 /// The plants `rlfc hil` can close the loop around.
@@ -26,6 +28,9 @@ pub enum PlantKind {
     Cart,
     /// Seeded noise observations of the policy's size, reward 0: times a policy.
     Noise,
+    /// The rapier2d walking biped with its default options (25 observations, 6 actions, Ts
+    /// 25 ms, 400 steps).
+    Biped,
 }
 
 /// The simulated board's imperfections.
@@ -41,8 +46,12 @@ pub enum BoardKind {
 #[derive(Debug, Args)]
 pub struct HilArgs {
     /// The policy file to deploy.
-    #[arg(long, required_unless_present = "mdp", conflicts_with = "mdp")]
+    #[arg(long, required_unless_present_any = ["mdp", "write_standing_pd"], conflicts_with = "mdp")]
     pub policy: Option<PathBuf>,
+    /// Instead of running, write the biped's scripted standing PD law as an f32 policy file
+    /// here (`rlfc_host_sim::hil::standing_pd_actor`) and exit.
+    #[arg(long, conflicts_with_all = ["policy", "mdp"])]
+    pub write_standing_pd: Option<PathBuf>,
     /// Run online Q-learning of the homework MDP on the device instead of a policy.
     #[arg(long)]
     pub mdp: bool,
@@ -82,6 +91,12 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     if args.mdp {
         return run_mdp_session(&args);
     }
+    if let Some(out) = &args.write_standing_pd {
+        let desc = crate::hil::standing_pd_actor(&BipedOptions::default())?;
+        crate::io::write_atomic(out, &crate::policy::encode_f32(&desc)?)?;
+        println!("wrote {}", out.display());
+        return Ok(());
+    }
     let Some(path) = args.policy.clone() else {
         bail!("--policy FILE or --mdp is required");
     };
@@ -92,6 +107,7 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     let mut plant: Box<dyn Plant> = match args.plant {
         PlantKind::Cart => Box::new(Cart::default()),
         PlantKind::Noise => Box::new(NoisePlant::new(obs, act, args.steps.unwrap_or(200))),
+        PlantKind::Biped => Box::new(EnvPlant::new(Biped::new(BipedOptions::default())?)),
     };
     if plant.obs_dim() != obs || plant.act_dim() != act {
         bail!(
