@@ -6,8 +6,10 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 
-use crate::env::biped::{Biped, BipedOptions, controller, draw};
+use crate::env::Env;
+use crate::env::biped::{Biped, BipedOptions, Controller, controller, draw};
 use crate::io::write_json_atomic;
+use crate::policy::{LoadedPolicy, PolicyBuildError};
 
 /// Arguments of `rlfc render`.
 #[derive(Debug, Args)]
@@ -121,14 +123,18 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
                 controller::NAMES.join(", ")
             )
         })?,
-        (None, Some(path)) => bail!(
-            "`--policy {}`: running policy files needs the host policy evaluator \
-             (rlfc_host_sim::policy, issue #3), which is not on main yet; use --controller",
-            path.display()
-        ),
+        (None, Some(path)) => {
+            let policy = crate::policy::load(path)
+                .with_context(|| format!("loading the policy {}", path.display()))?;
+            Box::new(PolicyController::new(policy, biped.spec(), path)?)
+        }
         (None, None) => bail!("give --controller NAME or --policy FILE"),
     };
-    let rollout = draw::record(&mut biped, ctrl.as_mut(), args.seed)?;
+    let recorded = draw::record(&mut biped, ctrl.as_mut(), args.seed);
+    if let Some(err) = ctrl.failure() {
+        bail!("the policy failed during the rollout: {err}");
+    }
+    let rollout = recorded?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let stem = format!("biped-{}-seed{}", rollout.controller, args.seed);
@@ -161,4 +167,106 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         args.out.join(&stem).display()
     );
     Ok(())
+}
+
+/// A policy file as a [`Controller`]: the actor's forward pass with the core kernels, the same
+/// bits as on the device.
+pub struct PolicyController {
+    policy: LoadedPolicy,
+    name: String,
+    failure: Option<PolicyBuildError>,
+}
+
+impl PolicyController {
+    /// Wraps `policy`, refusing it when its sizes do not match the plant's observation and
+    /// action (e.g. a policy trained without the foot contact flags).
+    pub fn new(
+        policy: LoadedPolicy,
+        spec: &crate::env::EnvSpec,
+        path: &std::path::Path,
+    ) -> anyhow::Result<Self> {
+        if policy.observations() != spec.obs_dim() || policy.actions() != spec.act_dim() {
+            bail!(
+                "the policy {} maps {} observations to {} actions; the {} plant has {} and {} \
+                 (--no-contact-flags drops the 2 contact flags)",
+                path.display(),
+                policy.observations(),
+                policy.actions(),
+                spec.name,
+                spec.obs_dim(),
+                spec.act_dim()
+            );
+        }
+        let name = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("policy")
+            .to_string();
+        Ok(Self {
+            policy,
+            name,
+            failure: None,
+        })
+    }
+}
+
+impl Controller for PolicyController {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        if let Err(err) = self.policy.forward(obs, action) {
+            // The plant refuses a NaN action with an error, which ends the rollout; the
+            // policy's own error is reported from `failure`.
+            action.fill(f32::NAN);
+            self.failure.get_or_insert(err);
+        }
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failure.as_ref().map(ToString::to_string)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{InitStyle, encode_f32, random_actor};
+
+    fn write_actor(dir: &std::path::Path, sizes: &[usize]) -> std::path::PathBuf {
+        let bytes = encode_f32(&random_actor(sizes, InitStyle::Trained, 5)).expect("encodes");
+        let path = dir.join("actor.rlfc");
+        std::fs::write(&path, bytes).expect("written");
+        path
+    }
+
+    #[test]
+    fn a_policy_file_drives_a_rollout_and_a_mismatched_one_is_refused() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let options = BipedOptions {
+            final_time: 0.5,
+            ..BipedOptions::default()
+        };
+        let mut biped = Biped::new(options).expect("build");
+        let path = write_actor(dir.path(), &[25, 16, 6]);
+        let policy = crate::policy::load(&path).expect("loads");
+        let mut ctrl = PolicyController::new(policy, biped.spec(), &path).expect("sizes match");
+        let rollout = draw::record(&mut biped, &mut ctrl, 0).expect("runs");
+        assert!(ctrl.failure().is_none());
+        assert_eq!(rollout.controller, "actor");
+        // The trained-scale random actor moves the joints.
+        let moved = rollout
+            .frames
+            .iter()
+            .any(|f| f.report.action.iter().any(|a| a.abs() > 0.1));
+        assert!(moved);
+
+        let small = write_actor(dir.path(), &[23, 16, 6]);
+        let policy = crate::policy::load(&small).expect("loads");
+        let err = PolicyController::new(policy, biped.spec(), &small)
+            .err()
+            .expect("23 observations refused for a 25-observation plant");
+        assert!(err.to_string().contains("--no-contact-flags"), "{err}");
+    }
 }

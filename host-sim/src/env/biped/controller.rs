@@ -16,6 +16,12 @@ pub trait Controller {
 
     /// Writes the action for `obs` into `action`.
     fn act(&mut self, obs: &[f32], action: &mut [f32]);
+
+    /// Why the controller could not act, if it failed (a policy file that would not run); it
+    /// then writes NaN actions, which the plant refuses.
+    fn failure(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Zero torque at every joint: the robot collapses under gravity, slowed by the joint damping.

@@ -242,7 +242,7 @@ impl Rollout {
         size: (u32, u32),
     ) -> anyhow::Result<()> {
         let frame = &self.frames[index];
-        let camera = Camera::following(frame.state.x, size, 1100.0);
+        let camera = Camera::following(view_x(&frame.poses), size, 1100.0);
         root.fill(&WHITE).map_err(draw_err)?;
         draw_ground(root, &camera, self.options.slope)?;
         draw_robot(root, &camera, &frame.poses, 1.0)?;
@@ -250,7 +250,7 @@ impl Rollout {
         let mut text = vec![
             format!("{}   seed {}", self.controller, self.seed),
             format!("t = {:5.2} s", r.time),
-            format!("distance = {:6.3} m", r.distance),
+            format!("distance = {:6.3} m", tidy(r.distance)),
             format!(
                 "reward = {:6.3}   return = {:6.2}",
                 r.reward, r.episode_return
@@ -285,12 +285,12 @@ impl Rollout {
                     p * last / (panels - 1)
                 };
                 let frame = &self.frames[i];
-                let camera = Camera::following(frame.state.x, (panel_w, panel_h), 950.0);
+                let camera = Camera::following(view_x(&frame.poses), (panel_w, panel_h), 950.0);
                 draw_ground(area, &camera, self.options.slope)?;
                 draw_robot(area, &camera, &frame.poses, 1.0)?;
                 let text = [
                     format!("t = {:.2} s", frame.report.time),
-                    format!("x = {:.3} m", frame.report.distance),
+                    format!("x = {:.3} m", tidy(frame.report.distance)),
                 ];
                 draw_text(area, &text, (8, 6), 15)?;
                 area.draw(&Rectangle::new(
@@ -329,7 +329,7 @@ impl Rollout {
                 self.controller,
                 self.seed,
                 summary.time,
-                summary.distance,
+                tidy(summary.distance),
                 summary.episode_return,
                 summary
                     .termination
@@ -364,6 +364,18 @@ pub fn body_poses(p: &Poses) -> [BodyPose; 7] {
         p.shin[LEFT],
         p.foot[LEFT],
     ]
+}
+
+/// Where a picture of the robot is centred: between the torso and the feet, so a robot that
+/// leans far still fits its panel.
+fn view_x(poses: &Poses) -> f32 {
+    (poses.torso.x + poses.foot[RIGHT].x + poses.foot[LEFT].x) / 3.0
+}
+
+/// `v` rounded to the millimetre, without a minus sign on a rounded zero ("-0.000 m").
+fn tidy(v: f32) -> f32 {
+    let r = (v * 1000.0).round() / 1000.0;
+    if r == 0.0 { 0.0 } else { r }
 }
 
 /// A point of body `pose`'s frame in the world, m.
