@@ -12,23 +12,33 @@ use rlfc_host_sim::env::biped::{Biped, BipedOptions, Controller, RandomControlle
 fn step_random(c: &mut Criterion) {
     let mut group = c.benchmark_group("biped");
     group.throughput(Throughput::Elements(1));
+    // The default (3 physics steps per control step) next to 5, measured in the same run.
+    for substeps in [3, 5] {
+        let options = BipedOptions {
+            substeps,
+            ..BipedOptions::default()
+        };
+        let mut biped = Biped::new(options).expect("options build");
+        let mut random = RandomController::new(1);
+        let mut obs = vec![0.0; biped.spec().obs_dim()];
+        let mut action = [0.0; 6];
+        let mut seed = 0;
+        biped.reset(seed, &mut obs).expect("reset");
+        group.bench_function(format!("step_random_action_substeps{substeps}"), |b| {
+            b.iter(|| {
+                random.act(&obs, &mut action);
+                let step = biped.step(black_box(&action), &mut obs).expect("step");
+                if step.done() {
+                    seed += 1;
+                    biped.reset(seed, &mut obs).expect("reset");
+                }
+                black_box(step.reward)
+            })
+        });
+    }
     let mut biped = Biped::new(BipedOptions::default()).expect("default options build");
-    let mut random = RandomController::new(1);
     let mut obs = vec![0.0; biped.spec().obs_dim()];
-    let mut action = [0.0; 6];
     let mut seed = 0;
-    biped.reset(seed, &mut obs).expect("reset");
-    group.bench_function("step_random_action", |b| {
-        b.iter(|| {
-            random.act(&obs, &mut action);
-            let step = biped.step(black_box(&action), &mut obs).expect("step");
-            if step.done() {
-                seed += 1;
-                biped.reset(seed, &mut obs).expect("reset");
-            }
-            black_box(step.reward)
-        })
-    });
     group.bench_function("reset", |b| {
         b.iter(|| {
             seed += 1;

@@ -74,7 +74,7 @@ pub struct BipedPlantArgs {
     /// Leave the foot contact flags out of the observation (MATLAB's layout).
     #[arg(long)]
     pub no_contact_flags: bool,
-    /// Physics steps per 25 ms control step (5).
+    /// Physics steps per 25 ms control step (3).
     #[arg(long)]
     pub substeps: Option<u32>,
 }

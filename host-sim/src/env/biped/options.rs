@@ -59,8 +59,9 @@ pub struct BipedOptions {
     /// Episode length Tf, s. MATLAB: `Tf` = 10 (400 steps of Ts = 0.025 s). Also sets the
     /// per-step survival reward 25 Ts / Tf.
     pub final_time: f32,
-    /// Physics steps per control step (Ts = 0.025 s). rlfc: 5, i.e. 5 ms physics steps; see
-    /// docs/biped.md for the accuracy and speed trade-off.
+    /// Physics steps per control step (Ts = 0.025 s). rlfc: 3, i.e. 8.33 ms physics steps: feet
+    /// stay within 0.6 mm of the ground surface under random torques (1.1 mm at 2 substeps,
+    /// 0.3 mm at 5), at 3/5 of the cost of 5; see docs/biped.md.
     pub substeps: u32,
     /// rapier's solver iterations (internal substeps) per physics step. rlfc: 1.
     pub solver_iterations: u32,
@@ -89,7 +90,7 @@ impl Default for BipedOptions {
             randomize_reset: true,
             fixed_torso: false,
             final_time: 10.0,
-            substeps: 5,
+            substeps: 3,
             solver_iterations: 1,
             length_unit: 0.1,
         }
