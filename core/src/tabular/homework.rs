@@ -26,14 +26,22 @@ pub type HomeworkMdp =
 /// epsilon and the pending `(state, action)`.
 pub type HomeworkAgent = TabularAgent<HOMEWORK_STATES, HOMEWORK_ACTIONS, f32>;
 
-/// Bytes of the homework Q-table on a 32-bit device (64 of values + two counts).
+/// Bytes of the homework Q-table on the target compiled for (64 of values + two counts).
 pub const HOMEWORK_TABLE_BYTES: usize = core::mem::size_of::<QTable<8, 2, f32>>();
-/// Bytes of the whole homework agent (two tables + learner state).
+/// Bytes of the whole homework agent on the target compiled for (two tables + learner state).
 pub const HOMEWORK_AGENT_BYTES: usize = core::mem::size_of::<HomeworkAgent>();
 
-// The Cortex-M4F figures quoted in docs/tabular.md, checked by the thumb build.
+/// [`HOMEWORK_TABLE_BYTES`] on a 32-bit target such as the Cortex-M4F (the host may differ:
+/// the counts are `usize`); checked at compile time by the thumb build (scripts/cross-check.sh).
+pub const HOMEWORK_TABLE_BYTES_32BIT: usize = 72;
+/// [`HOMEWORK_AGENT_BYTES`] on a 32-bit target, checked the same way.
+pub const HOMEWORK_AGENT_BYTES_32BIT: usize = 216;
+
 #[cfg(target_pointer_width = "32")]
-const _: () = assert!(HOMEWORK_TABLE_BYTES == 72 && HOMEWORK_AGENT_BYTES == 216);
+const _: () = assert!(
+    HOMEWORK_TABLE_BYTES == HOMEWORK_TABLE_BYTES_32BIT
+        && HOMEWORK_AGENT_BYTES == HOMEWORK_AGENT_BYTES_32BIT
+);
 
 /// Tasks 2-6: `createMDP(8, ["left","right"])`, terminal states, rewards, transitions.
 pub fn homework_mdp() -> Result<HomeworkMdp, MdpError> {

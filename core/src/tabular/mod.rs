@@ -32,8 +32,8 @@ pub use env::{FiniteEnv, MdpEnv, ResetMode, Transition};
 pub use error::{Item, MdpError, OptionName};
 pub use grid::{Cell, GridWorld, Jump, Moves};
 pub use homework::{
-    HOMEWORK_ACTIONS, HOMEWORK_AGENT_BYTES, HOMEWORK_STATES, HOMEWORK_TABLE_BYTES, HomeworkAgent,
-    HomeworkMdp, homework_mdp,
+    HOMEWORK_ACTIONS, HOMEWORK_AGENT_BYTES, HOMEWORK_AGENT_BYTES_32BIT, HOMEWORK_STATES,
+    HOMEWORK_TABLE_BYTES, HOMEWORK_TABLE_BYTES_32BIT, HomeworkAgent, HomeworkMdp, homework_mdp,
 };
 pub use mdp::{ArrayMdp, Mdp, NAME_CAPACITY, Name, PROBABILITY_TOLERANCE, model_len};
 pub use qtable::{QTable, QValue};

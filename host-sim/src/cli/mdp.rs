@@ -36,19 +36,19 @@ pub struct MdpArgs {
 #[derive(Debug, Subcommand)]
 pub enum MdpCommand {
     /// Homework Tasks 1-12 (defaults = Tasks 10-11), checked against dynamic programming.
-    Homework(HomeworkArgs),
+    Homework(Box<HomeworkArgs>),
     /// Train a Q-learning or SARSA agent on a spec file.
-    Train(TrainArgs),
+    Train(Box<TrainArgs>),
     /// Solve a spec file by value or policy iteration.
-    Solve(SolveArgs),
+    Solve(Box<SolveArgs>),
     /// Simulate a saved agent greedily on a spec file.
-    Sim(SimArgs),
+    Sim(Box<SimArgs>),
 }
 
 /// `rlfc mdp homework`.
 #[derive(Debug, Args)]
 pub struct HomeworkArgs {
-    /// Output folder (learning-curve.png, training.csv, report.json, report.txt).
+    /// Output folder (learning-curve.png, training*.csv, report.json, report.txt, report.md).
     #[arg(long, default_value = "rlfc-mdp")]
     pub out: PathBuf,
     /// Seed of training and simulation.
@@ -313,10 +313,10 @@ impl TrainingFlags {
 /// Runs `rlfc mdp`.
 pub fn run(args: MdpArgs) -> anyhow::Result<()> {
     match args.command {
-        MdpCommand::Homework(a) => homework(a),
-        MdpCommand::Train(a) => train(a),
-        MdpCommand::Solve(a) => solve_spec(a),
-        MdpCommand::Sim(a) => sim(a),
+        MdpCommand::Homework(a) => homework(*a),
+        MdpCommand::Train(a) => train(*a),
+        MdpCommand::Solve(a) => solve_spec(*a),
+        MdpCommand::Sim(a) => sim(*a),
     }
 }
 
@@ -389,7 +389,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     .map_err(|e| anyhow::anyhow!("{}", describe(&e, mdp)))?;
     // DP is a check, not a requirement: a spec DP cannot solve still trains.
     let dp = solve(mdp, DpMethod::Value, &DpOptions::new(agent.discount)).ok();
-    let comparison = dp.as_ref().map(|dp| compare(mdp, &run.q, dp)).unwrap_or_default();
+    let comparison = dp
+        .as_ref()
+        .map(|dp| compare(mdp, &run.q, dp))
+        .unwrap_or_default();
     if let Some(path) = &args.csv {
         crate::io::write_atomic(path, episodes_csv(&run.episodes).as_bytes())?;
     }
@@ -433,7 +436,8 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         out.total_agent_steps,
         out.stop_reason,
         out.final_average_reward,
-        out.optimal_expected_return.map_or("n/a (DP failed)".into(), |v| format!("{v:.3}")),
+        out.optimal_expected_return
+            .map_or("n/a (DP failed)".into(), |v| format!("{v:.3}")),
         out.final_epsilon
     );
     print_comparison(&comparison);
@@ -491,15 +495,17 @@ fn solve_spec(args: SolveArgs) -> anyhow::Result<()> {
         tolerance: args.tolerance,
         max_iterations: args.max_iterations,
     };
-    let dp = solve(mdp, args.method, &options).map_err(|e| anyhow::anyhow!("{}", describe(&e, mdp)))?;
+    let dp =
+        solve(mdp, args.method, &options).map_err(|e| anyhow::anyhow!("{}", describe(&e, mdp)))?;
     let states: Vec<SolvedState> = (0..mdp.n_states())
         .map(|s| SolvedState {
             state: mdp.state_name(s).to_string(),
             terminal: mdp.is_terminal(s),
             v: dp.v.get(s).copied().unwrap_or(0.0),
-            action: mdp
-                .is_start_state(s)
-                .then(|| mdp.action_name(dp.policy.get(s).copied().unwrap_or(0)).to_string()),
+            action: mdp.is_start_state(s).then(|| {
+                mdp.action_name(dp.policy.get(s).copied().unwrap_or(0))
+                    .to_string()
+            }),
             q: dp.q.row(s).map(<[f32]>::to_vec).unwrap_or_default(),
         })
         .collect();
@@ -520,16 +526,25 @@ fn solve_spec(args: SolveArgs) -> anyhow::Result<()> {
     );
     println!("{:<10} {:>10}  {:<8} Q(s,:)", "state", "V*", "action");
     for s in &out.states {
-        let q: Vec<String> = s
-            .q
-            .iter()
-            .map(|v| if v.is_finite() { format!("{v:.4}") } else { "-".into() })
-            .collect();
+        let q: Vec<String> =
+            s.q.iter()
+                .map(|v| {
+                    if v.is_finite() {
+                        format!("{v:.4}")
+                    } else {
+                        "-".into()
+                    }
+                })
+                .collect();
         println!(
             "{:<10} {:>10.4}  {:<8} {}",
             s.state,
             s.v,
-            s.action.as_deref().unwrap_or(if s.terminal { "(terminal)" } else { "(obstacle)" }),
+            s.action.as_deref().unwrap_or(if s.terminal {
+                "(terminal)"
+            } else {
+                "(obstacle)"
+            }),
             q.join(" ")
         );
     }
@@ -565,7 +580,11 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
         run.start_state,
         run.trajectory.len(),
         run.cumulative_reward,
-        if run.done { "" } else { " (stopped at --max-steps)" }
+        if run.done {
+            ""
+        } else {
+            " (stopped at --max-steps)"
+        }
     );
     Ok(())
 }

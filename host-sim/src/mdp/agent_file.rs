@@ -131,8 +131,12 @@ impl AgentFile {
         let mut values = Vec::with_capacity(q.n_states() * q.n_actions());
         q.for_each(|_, _, v| values.push(v));
         Self {
-            states: (0..mdp.n_states()).map(|s| mdp.state_name(s).to_string()).collect(),
-            actions: (0..mdp.n_actions()).map(|a| mdp.action_name(a).to_string()).collect(),
+            states: (0..mdp.n_states())
+                .map(|s| mdp.state_name(s).to_string())
+                .collect(),
+            actions: (0..mdp.n_actions())
+                .map(|a| mdp.action_name(a).to_string())
+                .collect(),
             q: values,
             fixed_point,
             options: options.into(),
@@ -265,7 +269,8 @@ impl AgentFile {
     /// Reads and checks a file.
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         use anyhow::Context;
-        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
         Self::from_bytes(&bytes).with_context(|| format!("{}", path.display()))
     }
 }
@@ -299,7 +304,10 @@ mod tests {
         let good = sample().to_bytes()?;
         let mut bad_magic = good.clone();
         bad_magic[0] = b'X';
-        assert!(matches!(AgentFile::from_bytes(&bad_magic), Err(AgentFileError::BadMagic)));
+        assert!(matches!(
+            AgentFile::from_bytes(&bad_magic),
+            Err(AgentFileError::BadMagic)
+        ));
         let mut bad_version = good.clone();
         bad_version[4] = 9;
         assert!(matches!(
@@ -312,7 +320,10 @@ mod tests {
         ));
         let mut flipped = good.clone();
         flipped[12] ^= 1;
-        assert!(matches!(AgentFile::from_bytes(&flipped), Err(AgentFileError::Crc)));
+        assert!(matches!(
+            AgentFile::from_bytes(&flipped),
+            Err(AgentFileError::Crc)
+        ));
         let mut wrong_dims = sample();
         wrong_dims.q.pop();
         assert!(matches!(

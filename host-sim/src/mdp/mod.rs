@@ -132,26 +132,32 @@ where
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let mut episodes = Vec::new();
     let clock = Instant::now();
-    let summary = train(&mut *agent, &mut env, training, &mut rng, |e: &EpisodeStats| {
-        episodes.push(EpisodeRecord {
-            episode: e.episode,
-            start_state: mdp.state_name(e.start_state).to_string(),
-            episode_reward: e.episode_reward,
-            episode_steps: e.episode_steps,
-            average_reward: e.average_reward,
-            average_steps: e.average_steps,
-            total_agent_steps: e.total_agent_steps,
-            episode_q0: e.episode_q0,
-            terminated: e.terminated,
-            epsilon: e.epsilon,
-        });
-        if e.episode % 100 == 0 {
-            progress.update(
-                u64::from(e.episode),
-                format!("average reward {:.2}", e.average_reward),
-            );
-        }
-    })?;
+    let summary = train(
+        &mut *agent,
+        &mut env,
+        training,
+        &mut rng,
+        |e: &EpisodeStats| {
+            episodes.push(EpisodeRecord {
+                episode: e.episode,
+                start_state: mdp.state_name(e.start_state).to_string(),
+                episode_reward: e.episode_reward,
+                episode_steps: e.episode_steps,
+                average_reward: e.average_reward,
+                average_steps: e.average_steps,
+                total_agent_steps: e.total_agent_steps,
+                episode_q0: e.episode_q0,
+                terminated: e.terminated,
+                epsilon: e.epsilon,
+            });
+            if e.episode % 100 == 0 {
+                progress.update(
+                    u64::from(e.episode),
+                    format!("average reward {:.2}", e.average_reward),
+                );
+            }
+        },
+    )?;
     let seconds = clock.elapsed().as_secs_f64();
     progress.finish();
     Ok(Box::new(TrainRun {
@@ -321,8 +327,13 @@ where
     if let Some(s) = start {
         return dp.v.get(s).copied().unwrap_or(0.0);
     }
-    let starts: Vec<usize> = (0..mdp.n_states()).filter(|&s| mdp.is_start_state(s)).collect();
-    let sum: f64 = starts.iter().map(|&s| f64::from(dp.v.get(s).copied().unwrap_or(0.0))).sum();
+    let starts: Vec<usize> = (0..mdp.n_states())
+        .filter(|&s| mdp.is_start_state(s))
+        .collect();
+    let sum: f64 = starts
+        .iter()
+        .map(|&s| f64::from(dp.v.get(s).copied().unwrap_or(0.0)))
+        .sum();
     (sum / starts.len().max(1) as f64) as f32
 }
 

@@ -308,13 +308,19 @@ impl MdpSpec {
             if let Some(first) = seen.insert((from, to, action), i) {
                 return Err(field(
                     format!("mdp.transitions[{i}]"),
-                    format!("T({},{},{}) is already set by mdp.transitions[{first}]", t.from, t.to, t.action),
+                    format!(
+                        "T({},{},{}) is already set by mdp.transitions[{first}]",
+                        t.from, t.to, t.action
+                    ),
                 ));
             }
             if !(0.0..=1.0).contains(&t.p) {
                 return Err(field(
                     at("p"),
-                    format!("T({},{},{}) = {} is not a probability in [0, 1]", t.from, t.to, t.action, t.p),
+                    format!(
+                        "T({},{},{}) = {} is not a probability in [0, 1]",
+                        t.from, t.to, t.action, t.p
+                    ),
                 ));
             }
             mdp.set_t(from, to, action, t.p)
@@ -366,7 +372,10 @@ impl GridSpec {
             shape.state(c).map(|_| c).map_err(|_| {
                 field(
                     at,
-                    format!("cell [{row},{col}] is off the {}x{} grid", self.rows, self.cols),
+                    format!(
+                        "cell [{row},{col}] is off the {}x{} grid",
+                        self.rows, self.cols
+                    ),
                 )
             })
         };
@@ -536,13 +545,22 @@ transitions = [
 
     #[test]
     fn errors_name_the_field_state_and_action() {
-        let unknown = CHAIN.replace(r#"to = "c", p = 1.0 },
-  { from = "c", action = "left""#, r#"to = "z", p = 1.0 },
-  { from = "c", action = "left""#);
-        assert_eq!(message(&unknown), "mdp.transitions[1].to: unknown state \"z\"");
-        let bad_action = CHAIN.replace(r#"action = "right", to = "c", p = 1.0 },
-]"#, r#"action = "up", to = "c", p = 1.0 },
-]"#);
+        let unknown = CHAIN.replace(
+            r#"to = "c", p = 1.0 },
+  { from = "c", action = "left""#,
+            r#"to = "z", p = 1.0 },
+  { from = "c", action = "left""#,
+        );
+        assert_eq!(
+            message(&unknown),
+            "mdp.transitions[1].to: unknown state \"z\""
+        );
+        let bad_action = CHAIN.replace(
+            r#"action = "right", to = "c", p = 1.0 },
+]"#,
+            r#"action = "up", to = "c", p = 1.0 },
+]"#,
+        );
         assert_eq!(
             message(&bad_action),
             "mdp.transitions[4].action: unknown action \"up\""
@@ -558,7 +576,10 @@ transitions = [
             "mdp.transitions[0].p: T(b,a,left) = 1.5 is not a probability in [0, 1]"
         );
         let dup = CHAIN.replace(r#"["a", "b", "c"]"#, r#"["a", "b", "a"]"#);
-        assert_eq!(message(&dup), "mdp.states[2]: duplicate name (same as mdp.states[0])");
+        assert_eq!(
+            message(&dup),
+            "mdp.states[2]: duplicate name (same as mdp.states[0])"
+        );
         let twice = CHAIN.replace(
             r#"{ from = "c", action = "right", to = "c", p = 1.0 },"#,
             r#"{ from = "c", action = "right", to = "c", p = 1.0 },
