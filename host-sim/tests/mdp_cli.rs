@@ -181,6 +181,20 @@ fn train_saves_an_agent_that_sim_loads_and_runs_optimally() {
         assert_eq!(sim["cumulative_reward"].as_f64(), Some(v_star), "{sim}");
         assert_eq!(sim["done"].as_bool(), Some(true));
     }
+    let from_s4 = json(&rlfc(&[
+        "mdp",
+        "sim",
+        "--spec",
+        &example("homework.toml"),
+        "--agent",
+        &agent,
+        "--start",
+        "s4",
+        "--json",
+    ]));
+    assert_eq!(from_s4["start_state"].as_str(), Some("s4"));
+    assert_eq!(from_s4["cumulative_reward"].as_f64(), Some(8.0));
+    assert_eq!(from_s4["trajectory"].as_array().map(Vec::len), Some(3));
 }
 
 #[test]
@@ -327,6 +341,16 @@ fn bad_options_and_agent_files_are_refused_clearly() {
     fails_with(
         &["mdp", "sim", "--spec", &spec, "--agent", &spec],
         "not an rlfc agent file",
+    );
+    fails_with(
+        &[
+            "mdp", "sim", "--spec", &spec, "--agent", &agent_arg, "--start", "s1",
+        ],
+        "--start: \"s1\" is terminal",
+    );
+    fails_with(
+        &["mdp", "train", "--spec", &spec, "--start", "s0"],
+        "--start: unknown state \"s0\"",
     );
 }
 

@@ -80,6 +80,10 @@ pub struct TrainArgs {
     /// Write per-episode statistics as CSV here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Start every episode in this state (overrides the spec's `start`; without either, MATLAB's
+    /// uniform reset over the non-terminal states).
+    #[arg(long)]
+    pub start: Option<String>,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -126,6 +130,10 @@ pub struct SimArgs {
     /// The trained table (from `rlfc mdp train --out`).
     #[arg(long)]
     pub agent: PathBuf,
+    /// Start every episode in this state (overrides the spec's `start`; without either, MATLAB's
+    /// uniform reset over the non-terminal states).
+    #[arg(long)]
+    pub start: Option<String>,
     /// `rlSimulationOptions.MaxSteps`.
     #[arg(long, default_value_t = DEFAULT_SIM_MAX_STEPS)]
     pub max_steps: u32,
@@ -346,6 +354,21 @@ fn load(path: &Path) -> anyhow::Result<LoadedMdp> {
     load_spec(path).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
+/// The start state: `--start NAME` if given, else the spec's `start`, else `None` (uniform).
+fn start_state(loaded: &LoadedMdp, flag: Option<&str>) -> anyhow::Result<Option<usize>> {
+    let Some(name) = flag else {
+        return Ok(loaded.start);
+    };
+    let s = loaded
+        .mdp
+        .state_index(name)
+        .map_err(|_| anyhow::anyhow!("--start: unknown state \"{name}\""))?;
+    if !loaded.mdp.is_start_state(s) {
+        anyhow::bail!("--start: \"{name}\" is terminal or an obstacle");
+    }
+    Ok(Some(s))
+}
+
 #[derive(Serialize)]
 struct TrainOutput<'a> {
     spec: String,
@@ -370,6 +393,7 @@ struct TrainOutput<'a> {
 fn train(args: TrainArgs) -> anyhow::Result<()> {
     let loaded = load(&args.spec)?;
     let mdp = &loaded.mdp;
+    let start = start_state(&loaded, args.start.as_deref())?;
     let agent = args.agent.apply(AgentOptions::default());
     let training = args.training.apply(TrainingOptions::default())?;
     let mut progress = if args.json {
@@ -379,7 +403,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     };
     let run = train_agent(
         mdp,
-        loaded.start,
+        start,
         &agent,
         &training,
         args.agent.table,
@@ -417,7 +441,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         final_epsilon: run.final_epsilon,
         optimal_expected_return: dp
             .as_ref()
-            .map(|dp| optimal_expected_return(mdp, dp, loaded.start)),
+            .map(|dp| optimal_expected_return(mdp, dp, start)),
         comparison: &comparison,
         q: (0..mdp.n_states())
             .map(|s| run.q.row(s).map(<[f32]>::to_vec).unwrap_or_default())
@@ -558,7 +582,8 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     file.check_matches(mdp)
         .with_context(|| args.agent.display().to_string())?;
     let q = file.table()?;
-    let run = simulate(mdp, &q, loaded.start, args.max_steps, args.seed)
+    let start = start_state(&loaded, args.start.as_deref())?;
+    let run = simulate(mdp, &q, start, args.max_steps, args.seed)
         .map_err(|e| anyhow::anyhow!("{}", describe(&e, mdp)))?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&run)?);
