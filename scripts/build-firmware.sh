@@ -25,6 +25,13 @@ mkdir -p "$target_dir/images"
 exec 9>"$target_dir/images/.lock"
 flock 9
 if [ "$bin" = rlfc-control ]; then
+  # Build from a copy of the policy under its hash, so that the build never depends on the
+  # caller's file (often in a temp dir that is gone by the next build) staying where it was.
+  mkdir -p "$target_dir/policies"
+  copy="$target_dir/policies/$(sha256sum "$RLFC_POLICY" | cut -c1-16).rlfp"
+  cp "$RLFC_POLICY" "$copy.tmp" && mv "$copy.tmp" "$copy"
+  RLFC_POLICY="$copy"
+  export RLFC_POLICY
   image="$target_dir/images/$bin-$(sha256sum "$RLFC_POLICY" | cut -c1-16).elf"
 else
   image="$target_dir/images/$bin.elf"

@@ -15,4 +15,5 @@ pub mod plot;
 pub mod policy;
 pub mod progress;
 pub mod replay;
+pub mod task13;
 pub mod train;

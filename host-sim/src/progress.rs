@@ -52,6 +52,16 @@ impl Progress {
         Self { bar, plain }
     }
 
+    /// A bar drawn under `multi`, so that several runs side by side each keep a line; like
+    /// [`Progress::new`] it prints plain lines instead when stderr is not a terminal.
+    pub fn in_multi(multi: &indicatif::MultiProgress, label: &str, len: u64, unit: &str) -> Self {
+        let mut p = Self::new(label, len, unit);
+        if p.plain.is_none() {
+            p.bar = multi.add(p.bar);
+        }
+        p
+    }
+
     /// A display that draws nothing (for tests and `--quiet`).
     pub fn hidden() -> Self {
         Self {

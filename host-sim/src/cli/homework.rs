@@ -1,12 +1,227 @@
-//! `rlfc homework`: The homework end to end.
+//! `rlfc homework`: the whole homework end to end with one report: the finite-MDP part (Tasks
+//! 1-12, checked against dynamic programming), DDPG vs TD3 on the biped (Task 13), export of the
+//! best policies, and the deployment check (the exported TD3 policy, f32 and fixed point, in the
+//! simulated MCU loop against the same plant).
+//!
+//! The defaults finish in minutes (a short Task 13: 1 seed, 300 episodes, checkpoints at
+//! 150/200/250/300); `--full` runs the complete budgets (3 seeds, 6000 episodes, checkpoints at
+//! 3000/4000/5000/6000, 20 evaluation episodes).
 
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
 use clap::Args;
+use indicatif::MultiProgress;
+
+use crate::agent::Algorithm;
+use crate::cli::hil::{HilArgs, PlantKind};
+use crate::mdp::homework::{HomeworkOptions, run_homework_to_dir};
+use crate::task13::{self, BipedPreset, Task13Config};
 
 /// Arguments of `rlfc homework`.
 #[derive(Debug, Args)]
-pub struct HomeworkArgs {}
+pub struct HomeworkArgs {
+    /// Run Task 13 with the homework's full budgets (3 seeds x 6000 episodes per agent).
+    #[arg(long)]
+    pub full: bool,
+    /// Episodes per Task 13 run (default 300, or 6000 with --full).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Seeds per agent (default 1, or 3 with --full).
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Task 13 option preset.
+    #[arg(long, value_enum, default_value = "fast")]
+    pub preset: BipedPreset,
+    /// Also run the deployment check on the Cortex-M4F firmware under QEMU (builds it first).
+    #[arg(long)]
+    pub qemu: bool,
+    /// Output directory (giving it again resumes interrupted Task 13 runs).
+    #[arg(long, default_value = "rlfc-homework")]
+    pub out: PathBuf,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// Runs `rlfc homework`.
-pub fn run(_args: HomeworkArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`rlfc homework` is not built yet (issue #6)")
+pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut md = String::new();
+    let _ = writeln!(md, "# The homework with rlfc\n");
+    let _ = writeln!(md, "Produced by `{}`.\n", super::task13::command_line());
+
+    // Part 1: Tasks 1-12.
+    eprintln!("== Tasks 1-12: the finite MDP, Q-learning, dynamic programming");
+    let mdp_dir = out.join("mdp");
+    let mdp = run_homework_to_dir(&HomeworkOptions::default(), &mdp_dir)?;
+    let _ = writeln!(md, "## Tasks 1-12: the finite MDP and Q-learning\n");
+    let _ = writeln!(
+        md,
+        "Trained {} episodes with the {} rule (stopped by {}); final AverageReward {:.2} against \
+         the optimal expected return {:.2} (dynamic programming). The greedy policy is optimal in \
+         {} non-terminal states. Task 12's simulation from {} collected {:.1} (optimal from there: \
+         {:.1}). Details: [mdp/{section}](mdp/{section}).\n",
+        mdp.episodes,
+        mdp.rule,
+        mdp.stop_reason,
+        mdp.final_average_reward,
+        mdp.optimal_expected_return,
+        mdp.optimal_states,
+        mdp.sim_start_state,
+        mdp.sim_cumulative_reward,
+        mdp.sim_optimal_reward,
+        section = file_name(&mdp.markdown)
+    );
+    let _ = writeln!(
+        md,
+        "![MDP learning curve](mdp/{})\n",
+        file_name(&mdp.learning_curve)
+    );
+
+    // Part 2: Task 13.
+    eprintln!("== Task 13: DDPG vs TD3 on the biped");
+    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 300 });
+    let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
+    let config = Task13Config {
+        preset: args.preset,
+        episodes,
+        checkpoints: Task13Config::scaled_checkpoints(episodes),
+        seeds: (1..=seeds).collect(),
+        algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
+        eval_episodes: if args.full { 20 } else { 10 },
+        jobs: std::thread::available_parallelism().map_or(1, usize::from),
+        out: out.join("task13"),
+        command: super::task13::command_line(),
+    };
+    let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
+    let _ = writeln!(md, "## Task 13: DDPG vs TD3 on the walking biped\n");
+    let _ = writeln!(
+        md,
+        "Preset `{}`, {} seed(s) x {episodes} episodes per agent, checkpoints at {:?}. Full report: \
+         [task13/report.md](task13/report.md).\n",
+        config.preset.name(),
+        seeds,
+        config.checkpoint_list()
+    );
+    let report = std::fs::read_to_string(config.out.join("report.md")).unwrap_or_default();
+    if let Some(obs) = report.split("## What the numbers show").nth(1) {
+        let body = obs.split("\n## ").next().unwrap_or("");
+        let _ = writeln!(md, "What the numbers show:{body}");
+    }
+    let _ = writeln!(md, "![learning curves](task13/learning_curves.png)\n");
+
+    // Part 3: deployment check of the exported TD3 policy.
+    let _ = writeln!(
+        md,
+        "## Deployment: the exported policy in the simulated MCU loop\n"
+    );
+    let td3 = outcome.exports.iter().find(|x| x.run.starts_with("td3"));
+    match td3 {
+        None => {
+            let _ = writeln!(md, "No TD3 policy was exported.\n");
+        }
+        Some(x) => {
+            let _ = writeln!(
+                md,
+                "The best TD3 checkpoint ({} after {} episodes) was exported as `{}` and `{}`; each \
+                 ran 3 episodes on the host-native board (12-bit ADC, 4096-count encoders, 10-bit \
+                 PWM, one-sample delay){} against the biped, beside the same policy run directly on \
+                 the host.\n",
+                x.run,
+                x.episode,
+                file_name(&x.f32_file),
+                file_name(&x.fixed_file),
+                if args.qemu {
+                    " and on the Cortex-M4F under QEMU"
+                } else {
+                    ""
+                }
+            );
+            let _ = writeln!(
+                md,
+                "| policy file | device | return on the device | return on the host | ratio | distance, m |\n|---|---|---|---|---|---|"
+            );
+            let dep = out.join("deploy");
+            for file in [&x.f32_file, &x.fixed_file] {
+                let mut devices = vec![false];
+                if args.qemu {
+                    devices.push(true);
+                }
+                for qemu in devices {
+                    let json = dep.join(format!(
+                        "{}-{}.json",
+                        file_name(file).trim_end_matches(".rlfp"),
+                        if qemu { "qemu" } else { "native" }
+                    ));
+                    let figures = deployment_check(file, qemu, &json)?;
+                    let _ = writeln!(
+                        md,
+                        "| `{}` | {} | {:.1} | {:.1} | {:.3} | {:.2} |",
+                        file_name(file),
+                        figures.device,
+                        figures.mean_return,
+                        figures.host_mean_return,
+                        figures.return_ratio,
+                        figures.mean_distance
+                    );
+                }
+            }
+            let _ = writeln!(md);
+        }
+    }
+    let _ = writeln!(md, "Total wall time: {:.0} s.", t0.elapsed().as_secs_f64());
+    let path = out.join("report.md");
+    crate::io::write_atomic(&path, md.as_bytes())?;
+    println!("report: {}", path.display());
+    Ok(())
+}
+
+/// The figures of a deployment run this report shows (a subset of `rlfc hil --json`).
+#[derive(Debug, serde::Deserialize)]
+struct Figures {
+    device: String,
+    mean_return: f32,
+    host_mean_return: f32,
+    return_ratio: f32,
+    mean_distance: f32,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct HilJson {
+    figures: Figures,
+}
+
+/// Runs `rlfc hil --policy FILE --plant biped --episodes 3 [--qemu] --json JSON` and reads back
+/// its figures.
+fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<Figures> {
+    let args = HilArgs {
+        policy: Some(policy.to_path_buf()),
+        write_standing_pd: None,
+        mdp: false,
+        qemu,
+        faults: "none".parse().map_err(|e| anyhow::anyhow!("{e}"))?,
+        plant: PlantKind::Biped,
+        board: crate::cli::hil::BoardKind::Default,
+        episodes: Some(3),
+        steps: None,
+        seed: 0,
+        icount_shift: 3,
+        json: Some(json.to_path_buf()),
+    };
+    super::hil::run(args)?;
+    let text =
+        std::fs::read_to_string(json).with_context(|| format!("reading {}", json.display()))?;
+    let parsed: HilJson =
+        serde_json::from_str(&text).with_context(|| format!("decoding {}", json.display()))?;
+    Ok(parsed.figures)
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }

@@ -1,0 +1,117 @@
+//! Export of the best checkpoint of each algorithm as policy files, f32 and fixed point.
+//!
+//! "Best" is the checkpoint with the highest walk rate (>= 2 m without a fall) over the
+//! evaluation episodes, ties broken by the mean return. The fixed-point file is calibrated on
+//! the observations the f32 actor saw in its own evaluation episodes, and its action error is
+//! measured on those observations.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use super::eval::{CheckpointEval, evaluate_episodes};
+use super::{RunRecord, Task13Config, algo_name};
+use crate::env::{EnvKind, make};
+use crate::policy::{self, ActorMetadata, QuantizeOptions, encode_f32};
+use crate::train::{self, ActorFile, RunFiles};
+
+/// One exported policy pair.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Exported {
+    /// The run it came from, e.g. `td3-seed2`.
+    pub run: String,
+    /// Episodes behind the checkpoint.
+    pub episode: usize,
+    /// Walk rate of the checkpoint's evaluation.
+    pub walk_rate: f64,
+    /// Mean return of the checkpoint's evaluation.
+    pub mean_return: f64,
+    /// The f32 policy file.
+    pub f32_file: PathBuf,
+    /// The fixed-point policy file.
+    pub fixed_file: PathBuf,
+    /// Size of the f32 file, bytes.
+    pub f32_bytes: usize,
+    /// Size of the fixed-point file, bytes.
+    pub fixed_bytes: usize,
+    /// Largest action error of the fixed-point file against f32 on the calibration
+    /// observations, as a fraction of the action range.
+    pub fixed_max_error_fraction: f64,
+    /// Mean absolute action error of the fixed-point file.
+    pub fixed_mean_abs_error: f64,
+    /// Observations the error was measured on.
+    pub error_samples: usize,
+}
+
+fn best<'a>(
+    runs: impl Iterator<Item = &'a RunRecord>,
+) -> Option<(&'a RunRecord, &'a CheckpointEval)> {
+    runs.flat_map(|r| r.evals.iter().map(move |e| (r, e)))
+        .max_by(|(_, a), (_, b)| {
+            (a.walk_rate(), a.mean_return())
+                .partial_cmp(&(b.walk_rate(), b.mean_return()))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+}
+
+/// Exports the best checkpoint of every algorithm into `OUT/policies/`.
+pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<Vec<Exported>> {
+    let dir = config.out.join("policies");
+    let mut out = Vec::new();
+    for &algorithm in &config.algorithms {
+        let Some((run, eval)) = best(runs.iter().filter(|r| r.algorithm == algorithm)) else {
+            continue;
+        };
+        let ckpt = RunFiles {
+            dir: run.dir.clone(),
+        }
+        .checkpoint(eval.episode);
+        let actor_path = ckpt.join("actor.json");
+        let text = std::fs::read_to_string(&actor_path)
+            .with_context(|| format!("reading {}", actor_path.display()))?;
+        let actor: ActorFile = serde_json::from_str(&text)
+            .with_context(|| format!("decoding {}", actor_path.display()))?;
+        let name = format!("biped {} {}", algo_name(algorithm), config.preset.name());
+        let mut env = make(EnvKind::Biped)?;
+        let desc = actor.to_policy_desc(ActorMetadata {
+            name,
+            algorithm: algo_name(algorithm).to_string(),
+            episodes: eval.episode as u64,
+            seed: run.seed,
+            observation_names: env.spec().observations.clone(),
+            action_names: env.spec().actions.clone(),
+        });
+        let f32_bytes = encode_f32(&desc)?;
+
+        // Calibrate on what the actor sees when it acts: its own evaluation episodes.
+        let (_, mut agent) = train::load_agent(&ckpt.join("agent.bin"))?;
+        let mut obs = Vec::new();
+        let seeds: Vec<u64> = eval.episodes.iter().map(|e| e.seed).collect();
+        evaluate_episodes(&mut agent, env.as_mut(), &seeds, Some(&mut obs))?;
+        let quantized = policy::quantize(&desc, &obs, &QuantizeOptions::default())?;
+        let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
+        let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
+        let error = policy::measure_error(&reference, &candidate, &obs)?;
+
+        let base = format!("biped-{}-best", algo_name(algorithm));
+        let f32_file = dir.join(format!("{base}-f32.rlfp"));
+        let fixed_file = dir.join(format!("{base}-fixed.rlfp"));
+        crate::io::write_atomic(&f32_file, &f32_bytes)?;
+        crate::io::write_atomic(&fixed_file, &quantized.bytes)?;
+        out.push(Exported {
+            run: run.label(),
+            episode: eval.episode,
+            walk_rate: eval.walk_rate(),
+            mean_return: eval.mean_return(),
+            f32_file,
+            fixed_file,
+            f32_bytes: f32_bytes.len(),
+            fixed_bytes: quantized.bytes.len(),
+            fixed_max_error_fraction: error.max_fraction_of_range,
+            fixed_mean_abs_error: error.mean_abs,
+            error_samples: error.samples,
+        });
+    }
+    Ok(out)
+}

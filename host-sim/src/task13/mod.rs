@@ -1,0 +1,450 @@
+//! Task 13: DDPG vs TD3 on the walking biped, several seeds, checkpoints, evaluation, report.
+//!
+//! `run` trains every (algorithm, seed) pair with [`crate::train::run`] (one run per core, in
+//! parallel), keeping checkpoints at the requested episode counts; evaluates every checkpoint
+//! with the greedy policy on the same evaluation seeds; exports the best checkpoint of each
+//! algorithm as policy files; and writes the report ([`report`]).
+//!
+//! Layout of the output directory:
+//! - `runs/<algo>-seed<N>/`: one training run (see [`crate::train`]), plus `timing.json` (wall
+//!   time of its training) and `eval/episode-<E>.json` (the evaluation of each checkpoint).
+//! - `policies/`: the exported best policies, f32 and fixed point.
+//! - `report.md`, `learning_curves.png`, `checkpoints.png`, `checkpoints.csv`,
+//!   `evaluations.csv`, `summary.json`.
+//!
+//! A run that was interrupted resumes from its last resume state when the same command is given
+//! again; a finished run is not trained again.
+
+pub mod eval;
+pub mod export;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use indicatif::MultiProgress;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Algorithm, CriticTopology, Preset, Td3Options};
+use crate::env::{EnvKind, make};
+use crate::noise::NoiseOptions;
+use crate::progress::Progress;
+use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
+
+use eval::{CheckpointEval, evaluate_episodes};
+
+/// The option sets Task 13 offers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BipedPreset {
+    /// MATLAB's walking-biped example, unchanged (400-300 networks, batch 256, OU noise, ...).
+    MatlabBiped,
+    /// Smaller networks and batch, Gaussian exploration and a random warm-up: trains a walking
+    /// TD3 policy on 2 cores in a fraction of the time. Deviations: docs/results/task13.md.
+    Fast,
+}
+
+impl BipedPreset {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            BipedPreset::MatlabBiped => "matlab-biped",
+            BipedPreset::Fast => "fast",
+        }
+    }
+}
+
+/// Hidden widths of the `fast` preset's actor and critics.
+pub const FAST_HIDDEN: [usize; 2] = [128, 128];
+/// Minibatch of the `fast` preset.
+pub const FAST_BATCH: usize = 128;
+/// Replay capacity of the `fast` preset.
+pub const FAST_BUFFER: usize = 300_000;
+/// Uniform random warm-up steps of the `fast` preset.
+pub const FAST_WARMUP: usize = 5_000;
+
+/// The resolved options of one Task 13 run.
+pub fn run_config(
+    preset: BipedPreset,
+    algorithm: Algorithm,
+    seed: u64,
+    episodes: usize,
+    checkpoints: &[usize],
+) -> RunConfig {
+    let mut config = match preset {
+        BipedPreset::MatlabBiped => {
+            RunConfig::preset(EnvKind::Biped, algorithm, Preset::MatlabBiped)
+        }
+        BipedPreset::Fast => {
+            let mut agent = Td3Options::preset(Preset::Sb3, algorithm);
+            agent.actor_hidden = FAST_HIDDEN.to_vec();
+            agent.critic_hidden = FAST_HIDDEN.to_vec();
+            agent.critic_topology = CriticTopology::Concat;
+            agent.mini_batch_size = FAST_BATCH;
+            agent.experience_buffer_length = FAST_BUFFER;
+            agent.exploration = NoiseOptions::Gaussian { std: 0.1 };
+            RunConfig {
+                env: EnvKind::Biped,
+                algorithm,
+                preset: Preset::Sb3,
+                agent,
+                train: TrainOptions {
+                    warmup_steps: FAST_WARMUP,
+                    ..TrainOptions::default()
+                },
+            }
+        }
+    };
+    let t = &mut config.train;
+    t.max_episodes = episodes;
+    t.seed = seed;
+    t.score_averaging_window_length = 250.min(episodes.max(1));
+    t.eval_every_episodes = 0;
+    t.checkpoints = checkpoints.to_vec();
+    t.resume_every_secs = 120.0;
+    // The 1e6 buffer of the MATLAB preset is 280 MB: a resume without it restarts the buffer.
+    t.resume_with_replay = config.agent.experience_buffer_length <= FAST_BUFFER;
+    config
+}
+
+/// What `rlfc task13` was asked to do.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Task13Config {
+    /// Option set.
+    pub preset: BipedPreset,
+    /// Episodes per run (the homework: 6000).
+    pub episodes: usize,
+    /// Episode counts at which checkpoints are kept and compared (the homework: 3000, 4000,
+    /// 5000, 6000). The last is always `episodes`.
+    pub checkpoints: Vec<usize>,
+    /// Run seeds; each algorithm is trained once per seed.
+    pub seeds: Vec<u64>,
+    /// The algorithms compared.
+    pub algorithms: Vec<Algorithm>,
+    /// Greedy evaluation episodes per checkpoint (the same seeds for every checkpoint).
+    pub eval_episodes: usize,
+    /// Runs trained at the same time (one core each).
+    pub jobs: usize,
+    /// Output directory.
+    pub out: PathBuf,
+    /// The command line that produced this, for the report.
+    pub command: String,
+}
+
+impl Task13Config {
+    /// Checks the request; the message says what to change.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.episodes == 0 {
+            bail!("--episodes must be at least 1");
+        }
+        if self.seeds.is_empty() || self.algorithms.is_empty() {
+            bail!("at least one seed and one algorithm are needed");
+        }
+        if self.eval_episodes == 0 {
+            bail!("--eval-episodes must be at least 1");
+        }
+        if let Some(c) = self
+            .checkpoints
+            .iter()
+            .find(|&&c| c == 0 || c > self.episodes)
+        {
+            bail!("checkpoint {c} is outside 1..={} episodes", self.episodes);
+        }
+        Ok(())
+    }
+
+    /// The checkpoints, sorted, with `episodes` included.
+    pub fn checkpoint_list(&self) -> Vec<usize> {
+        let mut c = self.checkpoints.clone();
+        c.push(self.episodes);
+        c.sort_unstable();
+        c.dedup();
+        c
+    }
+
+    /// The checkpoint list scaled from the homework's 3000/4000/5000/6000 to `episodes`.
+    pub fn scaled_checkpoints(episodes: usize) -> Vec<usize> {
+        [3, 4, 5, 6]
+            .iter()
+            .map(|k| (episodes * k / 6).max(1))
+            .collect()
+    }
+}
+
+/// One (algorithm, seed) run of a Task 13 study.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The algorithm.
+    pub algorithm: Algorithm,
+    /// The run seed.
+    pub seed: u64,
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Training wall time, seconds, summed over the invocations that trained it.
+    pub wall_seconds: f64,
+    /// The final summary of the training run.
+    pub summary: TrainSummary,
+    /// The evaluation of every checkpoint, in episode order.
+    pub evals: Vec<CheckpointEval>,
+}
+
+impl RunRecord {
+    /// Short label, e.g. `td3-seed1`.
+    pub fn label(&self) -> String {
+        run_label(self.algorithm, self.seed)
+    }
+}
+
+/// Directory name of a run.
+pub fn run_label(algorithm: Algorithm, seed: u64) -> String {
+    format!("{}-seed{seed}", algo_name(algorithm))
+}
+
+/// `ddpg` or `td3`.
+pub fn algo_name(algorithm: Algorithm) -> &'static str {
+    match algorithm {
+        Algorithm::Ddpg => "ddpg",
+        Algorithm::Td3 => "td3",
+    }
+}
+
+/// `DDPG` or `TD3`.
+pub fn algo_title(algorithm: Algorithm) -> &'static str {
+    match algorithm {
+        Algorithm::Ddpg => "DDPG",
+        Algorithm::Td3 => "TD3",
+    }
+}
+
+/// Training wall time of a run, summed over the invocations that trained it (a resumed run
+/// adds its part), so that seconds per step is `wall_seconds / total_agent_steps`.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct Timing {
+    wall_seconds: f64,
+}
+
+/// Everything a finished study produced.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Task13Outcome {
+    /// The request.
+    pub config: Task13Config,
+    /// Every run with its evaluations.
+    pub runs: Vec<RunRecord>,
+    /// The exported policies.
+    pub exports: Vec<export::Exported>,
+    /// Wall time of this invocation, seconds.
+    pub wall_seconds: f64,
+}
+
+/// Trains, evaluates, exports and reports. Progress goes to `multi` (one bar per run).
+pub fn run(
+    config: &Task13Config,
+    multi: &MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<Task13Outcome> {
+    config.validate()?;
+    let t0 = Instant::now();
+    std::fs::create_dir_all(&config.out)
+        .with_context(|| format!("creating {}", config.out.display()))?;
+    let checkpoints = config.checkpoint_list();
+    // Seed by seed, so that an interrupted study has both algorithms for its first seeds.
+    let jobs: Vec<(Algorithm, u64)> = config
+        .seeds
+        .iter()
+        .flat_map(|&s| config.algorithms.iter().map(move |&a| (a, s)))
+        .collect();
+    let workers = config.jobs.clamp(1, jobs.len());
+
+    // Train (and evaluate) every run; a worker takes the next job when it is free.
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, anyhow::Result<RunRecord>)>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&(algorithm, seed)) = jobs.get(i) else {
+                        break;
+                    };
+                    let result =
+                        train_and_evaluate(config, &checkpoints, algorithm, seed, multi, quiet)
+                            .with_context(|| format!("run {}", run_label(algorithm, seed)));
+                    if let Ok(mut r) = results.lock() {
+                        r.push((i, result));
+                    }
+                }
+            });
+        }
+    });
+    let mut results = results
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a training thread panicked"))?;
+    results.sort_by_key(|(i, _)| *i);
+    let mut runs = Vec::with_capacity(results.len());
+    for (_, r) in results {
+        runs.push(r?);
+    }
+    runs.sort_by_key(|r| {
+        (
+            config.algorithms.iter().position(|&a| a == r.algorithm),
+            r.seed,
+        )
+    });
+
+    let exports = export::export_best(config, &runs)?;
+    let outcome = Task13Outcome {
+        config: config.clone(),
+        runs,
+        exports,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+    };
+    report::write(&outcome)?;
+    Ok(outcome)
+}
+
+fn train_and_evaluate(
+    config: &Task13Config,
+    checkpoints: &[usize],
+    algorithm: Algorithm,
+    seed: u64,
+    multi: &MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<RunRecord> {
+    let label = run_label(algorithm, seed);
+    let dir = config.out.join("runs").join(&label);
+    let files = RunFiles { dir: dir.clone() };
+    let run_config = run_config(config.preset, algorithm, seed, config.episodes, checkpoints);
+    let timing_path = dir.join("timing.json");
+    let mut timing: Timing = read_json(&timing_path).unwrap_or_default();
+
+    let done: Option<TrainSummary> =
+        read_json(&files.summary()).filter(|s: &TrainSummary| s.episodes >= config.episodes);
+    let summary = match done {
+        Some(summary) => summary,
+        None => {
+            let mut env = make(EnvKind::Biped)?;
+            let start = if files.resume_state().exists() {
+                Start::Resume
+            } else {
+                Start::Fresh
+            };
+            let mut progress = if quiet {
+                Progress::hidden()
+            } else {
+                Progress::in_multi(multi, &label, config.episodes as u64, "episodes")
+            };
+            let t = Instant::now();
+            let summary = train::run(&run_config, env.as_mut(), &dir, start, 1, &mut progress)?;
+            timing.wall_seconds += t.elapsed().as_secs_f64();
+            crate::io::write_json_atomic(&timing_path, &timing)?;
+            summary
+        }
+    };
+
+    // Evaluate every checkpoint on the same seeds (cached in eval/episode-N.json).
+    let seeds = train::eval_seeds(config.eval_episodes);
+    let mut env = make(EnvKind::Biped)?;
+    let sample_time = f64::from(env.spec().sample_time);
+    let mut evals = Vec::new();
+    for &episode in checkpoints {
+        let cache = dir.join("eval").join(format!("episode-{episode}.json"));
+        if let Some(e) =
+            read_json::<CheckpointEval>(&cache).filter(|e| e.episodes.len() == seeds.len())
+        {
+            evals.push(e);
+            continue;
+        }
+        let agent_path = files.checkpoint(episode).join("agent.bin");
+        let (_, mut agent) = train::load_agent(&agent_path)?;
+        let episodes = evaluate_episodes(&mut agent, env.as_mut(), &seeds, None)?;
+        let e = CheckpointEval {
+            episode,
+            sample_time,
+            episodes,
+        };
+        crate::io::write_json_atomic(&cache, &e)?;
+        evals.push(e);
+    }
+    Ok(RunRecord {
+        algorithm,
+        seed,
+        dir,
+        wall_seconds: timing.wall_seconds,
+        summary,
+        evals,
+    })
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Reads a run's per-episode statistics: the stats of its last checkpoint.
+pub fn read_stats(
+    run: &RunRecord,
+    last_checkpoint: usize,
+) -> anyhow::Result<Vec<train::EpisodeStats>> {
+    let path = RunFiles {
+        dir: run.dir.clone(),
+    }
+    .checkpoint(last_checkpoint)
+    .join("stats.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("decoding {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_scale_from_the_homework_and_include_the_budget() {
+        assert_eq!(
+            Task13Config::scaled_checkpoints(6000),
+            vec![3000, 4000, 5000, 6000]
+        );
+        assert_eq!(
+            Task13Config::scaled_checkpoints(120),
+            vec![60, 80, 100, 120]
+        );
+        let cfg = Task13Config {
+            preset: BipedPreset::Fast,
+            episodes: 100,
+            checkpoints: vec![80, 20],
+            seeds: vec![1],
+            algorithms: vec![Algorithm::Td3],
+            eval_episodes: 2,
+            jobs: 1,
+            out: PathBuf::from("x"),
+            command: String::new(),
+        };
+        assert_eq!(cfg.checkpoint_list(), vec![20, 80, 100]);
+        assert!(cfg.validate().is_ok());
+        let bad = Task13Config {
+            checkpoints: vec![200],
+            ..cfg
+        };
+        assert!(bad.validate().unwrap_err().to_string().contains("outside"));
+    }
+
+    #[test]
+    fn presets_differ_only_where_documented_and_validate() {
+        for algo in [Algorithm::Ddpg, Algorithm::Td3] {
+            let fast = run_config(BipedPreset::Fast, algo, 3, 6000, &[3000, 6000]);
+            let matlab = run_config(BipedPreset::MatlabBiped, algo, 3, 6000, &[3000, 6000]);
+            assert!(fast.validate().is_ok() && matlab.validate().is_ok());
+            assert_eq!(fast.agent.actor_hidden, FAST_HIDDEN.to_vec());
+            assert_eq!(matlab.agent.actor_hidden, vec![400, 300]);
+            assert_eq!(fast.train.seed, 3);
+            assert_eq!(
+                fast.agent.num_critics,
+                if algo == Algorithm::Td3 { 2 } else { 1 }
+            );
+        }
+    }
+}

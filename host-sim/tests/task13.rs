@@ -1,0 +1,99 @@
+//! `rlfc task13` end to end on a tiny budget: training, checkpoints, evaluation, export, report,
+//! and a second invocation that resumes (trains nothing again) and reproduces the numbers.
+
+use indicatif::MultiProgress;
+use rlfc_host_sim::agent::Algorithm;
+use rlfc_host_sim::policy::LoadedPolicy;
+use rlfc_host_sim::task13::{self, BipedPreset, Task13Config};
+
+fn config(out: &std::path::Path) -> Task13Config {
+    Task13Config {
+        preset: BipedPreset::Fast,
+        episodes: 6,
+        checkpoints: Task13Config::scaled_checkpoints(6),
+        seeds: vec![7],
+        algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
+        eval_episodes: 2,
+        jobs: 2,
+        out: out.to_path_buf(),
+        command: "rlfc task13 --episodes 6 (test)".into(),
+    }
+}
+
+#[test]
+fn a_tiny_study_trains_evaluates_exports_and_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path());
+    let outcome = task13::run(&cfg, &MultiProgress::new(), true).unwrap();
+
+    // Two runs, each evaluated at every checkpoint (3, 4, 5, 6) on the same seeds.
+    assert_eq!(outcome.runs.len(), 2);
+    for run in &outcome.runs {
+        assert_eq!(run.summary.episodes, 6);
+        let episodes: Vec<usize> = run.evals.iter().map(|e| e.episode).collect();
+        assert_eq!(episodes, vec![3, 4, 5, 6]);
+        for e in &run.evals {
+            assert_eq!(e.episodes.len(), 2);
+            for ep in &e.episodes {
+                assert!(ep.steps >= 1 && ep.steps <= 400 && ep.ret.is_finite());
+                // A fall ends before the time limit; the time limit is not a fall.
+                assert!(ep.fell || ep.steps == 400, "{ep:?}");
+            }
+        }
+    }
+
+    // The report and its data exist and name both algorithms and every checkpoint.
+    let report = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    for needle in [
+        "DDPG",
+        "TD3",
+        "After 3 episodes",
+        "After 6 episodes",
+        "What the numbers show",
+    ] {
+        assert!(report.contains(needle), "report lacks {needle}");
+    }
+    let csv = std::fs::read_to_string(dir.path().join("checkpoints.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 4);
+    for png in ["learning_curves.png", "checkpoints.png"] {
+        let bytes = std::fs::read(dir.path().join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+
+    // Exported policies load; the fixed-point file stays within 1 % of the action range.
+    assert_eq!(outcome.exports.len(), 2);
+    for x in &outcome.exports {
+        let f32_policy = LoadedPolicy::from_bytes(std::fs::read(&x.f32_file).unwrap()).unwrap();
+        let fixed = LoadedPolicy::from_bytes(std::fs::read(&x.fixed_file).unwrap()).unwrap();
+        assert_eq!(f32_policy.actions(), 6);
+        assert_eq!(fixed.observations(), f32_policy.observations());
+        assert!(x.error_samples > 0);
+        assert!(x.fixed_max_error_fraction < 0.01, "{x:?}");
+    }
+
+    // Again: the finished runs are not trained again and the numbers are the same.
+    let again = task13::run(&cfg, &MultiProgress::new(), true).unwrap();
+    for (a, b) in outcome.runs.iter().zip(&again.runs) {
+        assert_eq!(
+            a.wall_seconds,
+            b.wall_seconds,
+            "{} was trained again",
+            a.label()
+        );
+        assert_eq!(a.evals, b.evals);
+    }
+    let csv_again = std::fs::read_to_string(dir.path().join("checkpoints.csv")).unwrap();
+    assert_eq!(csv, csv_again);
+}
+
+#[test]
+fn bad_requests_are_refused_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config(dir.path());
+    cfg.checkpoints = vec![10];
+    let err = task13::run(&cfg, &MultiProgress::new(), true).unwrap_err();
+    assert!(err.to_string().contains("outside"), "{err}");
+    cfg.checkpoints = vec![3];
+    cfg.seeds.clear();
+    assert!(task13::run(&cfg, &MultiProgress::new(), true).is_err());
+}
