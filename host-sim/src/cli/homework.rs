@@ -135,7 +135,9 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
                 x.run,
                 x.episode,
                 file_name(&x.f32_file),
-                file_name(&x.fixed_file),
+                x.fixed_file
+                    .as_deref()
+                    .map_or_else(|| "(no fixed-point file)".into(), file_name),
                 if args.qemu {
                     " and on the Cortex-M4F under QEMU"
                 } else {
@@ -147,7 +149,7 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
                 "| policy file | device | return on the device | return on the host | ratio | distance, m |\n|---|---|---|---|---|---|"
             );
             let dep = out.join("deploy");
-            for file in [&x.f32_file, &x.fixed_file] {
+            for file in std::iter::once(&x.f32_file).chain(x.fixed_file.as_ref()) {
                 let mut devices = vec![false];
                 if args.qemu {
                     devices.push(true);

@@ -100,7 +100,10 @@ pub fn run(args: Task13Args) -> anyhow::Result<()> {
             x.episode,
             100.0 * x.walk_rate,
             x.f32_file.display(),
-            x.fixed_file.display()
+            match (&x.fixed_file, &x.fixed_failure) {
+                (Some(f), _) => f.display().to_string(),
+                (None, why) => format!("no fixed-point file ({})", why.as_deref().unwrap_or("?")),
+            }
         );
     }
     Ok(())

@@ -29,11 +29,14 @@ pub struct Exported {
     pub mean_return: f64,
     /// The f32 policy file.
     pub f32_file: PathBuf,
-    /// The fixed-point policy file.
-    pub fixed_file: PathBuf,
+    /// The fixed-point policy file (absent when quantization refused the actor: see
+    /// `fixed_failure`).
+    pub fixed_file: Option<PathBuf>,
+    /// Why there is no fixed-point file.
+    pub fixed_failure: Option<String>,
     /// Size of the f32 file, bytes.
     pub f32_bytes: usize,
-    /// Size of the fixed-point file, bytes.
+    /// Size of the fixed-point file, bytes (0 without one).
     pub fixed_bytes: usize,
     /// Largest action error of the fixed-point file against f32 on the calibration
     /// observations, as a fraction of the action range.
@@ -89,29 +92,41 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
         let mut obs = Vec::new();
         let seeds: Vec<u64> = eval.episodes.iter().map(|e| e.seed).collect();
         evaluate_episodes(&mut agent, env.as_mut(), &seeds, Some(&mut obs))?;
-        let quantized = policy::quantize(&desc, &obs, &QuantizeOptions::default())?;
-        let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
-        let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
-        let error = policy::measure_error(&reference, &candidate, &obs)?;
-
         let base = format!("biped-{}-best", algo_name(algorithm));
         let f32_file = dir.join(format!("{base}-f32.rlfp"));
-        let fixed_file = dir.join(format!("{base}-fixed.rlfp"));
         crate::io::write_atomic(&f32_file, &f32_bytes)?;
-        crate::io::write_atomic(&fixed_file, &quantized.bytes)?;
-        out.push(Exported {
+        let mut x = Exported {
             run: run.label(),
             episode: eval.episode,
             walk_rate: eval.walk_rate(),
             mean_return: eval.mean_return(),
             f32_file,
-            fixed_file,
+            fixed_file: None,
+            fixed_failure: None,
             f32_bytes: f32_bytes.len(),
-            fixed_bytes: quantized.bytes.len(),
-            fixed_max_error_fraction: error.max_fraction_of_range,
-            fixed_mean_abs_error: error.mean_abs,
-            error_samples: error.samples,
-        });
+            fixed_bytes: 0,
+            fixed_max_error_fraction: f64::NAN,
+            fixed_mean_abs_error: f64::NAN,
+            error_samples: 0,
+        };
+        // A quantizer refusal (e.g. a bias out of the format's range) costs the fixed-point file,
+        // not the study.
+        match policy::quantize(&desc, &obs, &QuantizeOptions::default()) {
+            Err(e) => x.fixed_failure = Some(e.to_string()),
+            Ok(quantized) => {
+                let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
+                let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
+                let error = policy::measure_error(&reference, &candidate, &obs)?;
+                let fixed_file = dir.join(format!("{base}-fixed.rlfp"));
+                crate::io::write_atomic(&fixed_file, &quantized.bytes)?;
+                x.fixed_file = Some(fixed_file);
+                x.fixed_bytes = quantized.bytes.len();
+                x.fixed_max_error_fraction = error.max_fraction_of_range;
+                x.fixed_mean_abs_error = error.mean_abs;
+                x.error_samples = error.samples;
+            }
+        }
+        out.push(x);
     }
     Ok(out)
 }

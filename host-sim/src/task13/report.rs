@@ -405,19 +405,27 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
             "| from | episodes | walk rate | mean return | f32 file | bytes | fixed-point file | bytes | fixed vs f32 max error (of range) | mean abs error |\n|---|---|---|---|---|---|---|---|---|---|"
         );
         for x in &outcome.exports {
+            let fixed = match (&x.fixed_file, &x.fixed_failure) {
+                (Some(f), _) => format!(
+                    "`{}` | {} | {:.3} % | {:.2e}",
+                    file_name(f),
+                    x.fixed_bytes,
+                    100.0 * x.fixed_max_error_fraction,
+                    x.fixed_mean_abs_error
+                ),
+                (None, why) => {
+                    format!("not written: {} | - | - | -", why.as_deref().unwrap_or("?"))
+                }
+            };
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.0} % | {:.1} | `{}` | {} | `{}` | {} | {:.3} % | {:.2e} |",
+                "| {} | {} | {:.0} % | {:.1} | `{}` | {} | {fixed} |",
                 x.run,
                 x.episode,
                 100.0 * x.walk_rate,
                 x.mean_return,
                 file_name(&x.f32_file),
                 x.f32_bytes,
-                file_name(&x.fixed_file),
-                x.fixed_bytes,
-                100.0 * x.fixed_max_error_fraction,
-                x.fixed_mean_abs_error
             );
         }
         let _ = writeln!(md);
