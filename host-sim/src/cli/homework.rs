@@ -3,8 +3,9 @@
 //! best policies, and the deployment check (the exported TD3 policy, f32 and fixed point, in the
 //! simulated MCU loop against the same plant).
 //!
-//! The defaults finish in minutes (a short Task 13: 1 seed, 300 episodes, checkpoints at
-//! 150/200/250/300); `--full` runs the complete budgets (3 seeds, 6000 episodes, checkpoints at
+//! The defaults finish in minutes (a short Task 13: 1 seed, 1200 episodes, checkpoints at
+//! 600/800/1000/1200, by when TD3 walks); `--full` runs the complete budgets (3 seeds, 6000
+//! episodes, checkpoints at
 //! 3000/4000/5000/6000, 20 evaluation episodes).
 
 use std::fmt::Write as _;
@@ -26,7 +27,7 @@ pub struct HomeworkArgs {
     /// Run Task 13 with the homework's full budgets (3 seeds x 6000 episodes per agent).
     #[arg(long)]
     pub full: bool,
-    /// Episodes per Task 13 run (default 300, or 6000 with --full).
+    /// Episodes per Task 13 run (default 1200, or 6000 with --full).
     #[arg(long)]
     pub episodes: Option<usize>,
     /// Seeds per agent (default 1, or 3 with --full).
@@ -79,13 +80,33 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
     );
     let _ = writeln!(
         md,
+        "{}With the {} rule beside it (same seed and exploration), the greedy policy is optimal in \
+         {} of {} states and Task 12's simulation collects {:.1}{}.\n",
+        if mdp.diverged {
+            "The table diverged: MATLAB's sgdm optimizer with these options overshoots (mdp/report.md \
+             says why). "
+        } else {
+            ""
+        },
+        mdp.alternative_rule,
+        mdp.alternative_optimal_states,
+        mdp.non_terminal_states,
+        mdp.alternative_sim_cumulative_reward,
+        if mdp.alternative_diverged {
+            " (diverged)"
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(
+        md,
         "![MDP learning curve](mdp/{})\n",
         file_name(&mdp.learning_curve)
     );
 
     // Part 2: Task 13.
     eprintln!("== Task 13: DDPG vs TD3 on the biped");
-    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 300 });
+    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 1200 });
     let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
     let config = Task13Config {
         preset: args.preset,
