@@ -10,7 +10,7 @@ use rlfc_firmware_sim::{
 
 fn hil(options: &HilOptions) -> HilReport {
     let mut device = SimDevice::control(Pd, false, 0);
-    run_control(&mut Cart::new(), &mut device, options).unwrap()
+    run_control(&mut Cart::default(), &mut device, options).unwrap()
 }
 
 fn faults(spec: &str) -> FaultConfig {
@@ -29,7 +29,7 @@ fn ideal_board_matches_the_direct_run_bit_for_bit() {
     let report = hil(&options);
     let mut direct_actions = Vec::new();
     let direct = run_direct(
-        &mut Cart::new(),
+        &mut Cart::default(),
         &mut Pd,
         3,
         11,
@@ -65,7 +65,7 @@ fn default_board_keeps_90_percent_of_the_direct_return() {
         ..HilOptions::default()
     };
     let report = hil(&options);
-    let direct = run_direct(&mut Cart::new(), &mut Pd, 5, 3, None, None).unwrap();
+    let direct = run_direct(&mut Cart::default(), &mut Pd, 5, 3, None, None).unwrap();
     let host: f32 = direct.iter().map(|e| e.episode_return).sum::<f32>() / 5.0;
     let board = report.mean_return();
     assert!(board >= 0.9 * host, "board {board} vs host {host}");
@@ -112,7 +112,7 @@ fn one_percent_dropped_or_corrupted_frames_are_all_counted() {
     let h = report.host_link;
     assert!(h.bad_frames() >= f.action_corrupted && h.bad_frames() <= 2 * f.action_corrupted);
     // The controller kept the cart home: faults cost little.
-    let direct = run_direct(&mut Cart::new(), &mut Pd, 20, 100, None, None).unwrap();
+    let direct = run_direct(&mut Cart::default(), &mut Pd, 20, 100, None, None).unwrap();
     let host: f32 = direct.iter().map(|e| e.episode_return).sum::<f32>() / 20.0;
     assert!(report.mean_return() >= 0.9 * host);
 }
@@ -182,7 +182,7 @@ fn compute_time_beyond_the_deadline_is_an_overrun_every_step() {
         ..HilOptions::default()
     };
     let mut device = SimDevice::control(Pd, false, 10_000_000); // 0.5 Ts of 20 ms
-    let report = run_control(&mut Cart::new(), &mut device, &options).unwrap();
+    let report = run_control(&mut Cart::default(), &mut device, &options).unwrap();
     let c = report.device_stats.control;
     assert_eq!(c.overruns, c.steps);
     assert_eq!(
@@ -223,7 +223,7 @@ fn bad_options_are_errors_not_panics() {
         episodes: 0,
         ..HilOptions::default()
     };
-    let e = run_control(&mut Cart::new(), &mut device, &options).unwrap_err();
+    let e = run_control(&mut Cart::default(), &mut device, &options).unwrap_err();
     assert!(e.to_string().contains("episodes"), "{e}");
     let mut board = BoardConfig::default();
     board.timing.jitter = 1.5;
@@ -231,6 +231,6 @@ fn bad_options_are_errors_not_panics() {
         board,
         ..HilOptions::default()
     };
-    let e = run_control(&mut Cart::new(), &mut device, &options).unwrap_err();
+    let e = run_control(&mut Cart::default(), &mut device, &options).unwrap_err();
     assert!(e.to_string().contains("jitter"), "{e}");
 }

@@ -653,7 +653,6 @@ fn observations(
         final_avg(a),
         final_avg(b)
     ));
-    let _ = outcome;
     out
 }
 
