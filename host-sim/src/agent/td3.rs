@@ -232,12 +232,13 @@ impl Td3 {
         &self.state.actor
     }
 
-    /// Greedy action `pi(obs)` for one observation.
+    /// Greedy action `pi(obs)` for one observation, computed as the exported policy file
+    /// computes it on the device, bit for bit ([`Mlp::forward_sample`]).
     pub fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         let a = self
             .state
             .actor
-            .forward(obs, &[], 1, &mut self.work.actor_one);
+            .forward_sample(obs, &mut self.work.actor_one);
         action.copy_from_slice(a);
     }
 
@@ -247,7 +248,7 @@ impl Td3 {
         let a = self
             .state
             .actor
-            .forward(obs, &[], 1, &mut self.work.actor_one);
+            .forward_sample(obs, &mut self.work.actor_one);
         let mut q = f32::INFINITY;
         for (c, w) in self.state.critics.iter().zip(&mut self.work.critics) {
             q = q.min(c.net.forward(obs, a, 1, &mut w.one)[0]);

@@ -43,6 +43,15 @@ impl Activation {
         }
     }
 
+    /// The same function as the device computes it (`rlfc_core`'s f32 kernel).
+    pub fn device(self) -> rlfc_core::policy::Activation {
+        match self {
+            Activation::Identity => rlfc_core::policy::Activation::Identity,
+            Activation::Relu => rlfc_core::policy::Activation::Relu,
+            Activation::Tanh => rlfc_core::policy::Activation::Tanh,
+        }
+    }
+
     /// Turns `d = dL/dy` into `dL/dz` in place, from the activation's output `y = f(z)`.
     fn backward(self, y: &[f32], d: &mut [f32]) {
         match self {
@@ -422,6 +431,46 @@ impl Mlp {
                 );
             }
             layer.activation.apply(z);
+        }
+        tape.output()
+    }
+
+    /// Forward pass of one sample in the device's arithmetic: the summation order and the
+    /// functions of `rlfc_core`'s f32 kernel (`acc = 0; acc += W[o][i] x[i]` for `i` in order,
+    /// then `act(acc + b[o])`, tanh by `libm::tanhf`, no fused multiply-add), so that an exported
+    /// policy file computes these very bits on the host and on a Cortex-M4F. The agent acts with
+    /// this pass; training batches use [`Mlp::forward`], whose blocked GEMM sums in another order
+    /// (a few 1e-7 apart).
+    ///
+    /// Each output still accumulates over its inputs in order; the loop runs input-major so that
+    /// the `[inputs][outputs]` weights are read contiguously and the adds vectorize across
+    /// outputs. The output stays in the tape as for a batch of 1. Networks with a side input are
+    /// not supported (the actor has none).
+    pub fn forward_sample<'t>(&self, x: &[f32], tape: &'t mut Tape) -> &'t [f32] {
+        assert!(self.side.is_none(), "forward_sample: a side input");
+        assert!(tape.capacity >= 1, "forward_sample: an empty tape");
+        assert_eq!(x.len(), self.inputs, "input length");
+        tape.batch = 1;
+        tape.input[..x.len()].copy_from_slice(x);
+        let Tape { input, outs, .. } = tape;
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (done, rest) = outs.split_at_mut(l);
+            let input: &[f32] = if l == 0 {
+                &input[..layer.inputs]
+            } else {
+                &done[l - 1][..layer.inputs]
+            };
+            let z = &mut rest[0][..layer.outputs];
+            z.fill(0.0);
+            let w = &self.params[layer.weight..layer.weight + layer.inputs * layer.outputs];
+            for (row, &xi) in w.chunks_exact(layer.outputs).zip(input) {
+                z.iter_mut().zip(row).for_each(|(z, &w)| *z += w * xi);
+            }
+            let device = layer.activation.device();
+            let b = &self.params[layer.bias..layer.bias + layer.outputs];
+            z.iter_mut()
+                .zip(b)
+                .for_each(|(z, &b)| *z = device.apply(*z + b));
         }
         tape.output()
     }

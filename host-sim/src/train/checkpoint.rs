@@ -19,7 +19,6 @@ use crate::noise::Noise;
 use crate::plot::{Figure, Panel, Series};
 use crate::policy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
 use crate::replay::ReplayBuffer;
-use rlfc_core::policy::Activation as PolicyActivation;
 
 const RESUME_MAGIC: &[u8; 8] = b"RLFCRES1";
 const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT1";
@@ -144,11 +143,7 @@ impl ActorFile {
                     l.outputs,
                     l.weights.clone(),
                     l.bias.clone(),
-                    match l.activation {
-                        Activation::Identity => PolicyActivation::Identity,
-                        Activation::Relu => PolicyActivation::Relu,
-                        Activation::Tanh => PolicyActivation::Tanh,
-                    },
+                    l.activation.device(),
                 )
             })
             .collect();
