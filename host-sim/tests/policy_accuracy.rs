@@ -93,3 +93,46 @@ fn int16_stays_within_1_percent_of_the_action_range_on_10000_observations() {
         );
     }
 }
+
+#[test]
+fn channels_with_almost_no_weights_and_silent_layers_still_quantize() {
+    // Training with L2 decay leaves dead channels with weights of almost nothing next to their
+    // bias: at the plain weight scale that bias does not fit the accumulator (this used to be
+    // refused: "quantized bias ... exceeds the format's range").
+    let mut desc = matlab_actor();
+    let inputs = desc.layers[1].inputs;
+    desc.layers[1].weights[155 * inputs..156 * inputs]
+        .iter_mut()
+        .for_each(|w| *w *= 1e-9);
+    desc.layers[1].bias[155] = 0.05;
+    // A first layer whose ReLU outputs are all 0 on the calibration set but one channel.
+    let mut silent = random_actor(&[29, 64, 64, 6], InitStyle::Trained, 12);
+    silent.layers[0].bias.iter_mut().for_each(|b| *b = -100.0);
+    silent.layers[0].bias[3] = -99.9;
+    for desc in [desc, silent] {
+        let calibration = observations(&desc, 2000, 23);
+        let validation = observations(&desc, 10_000, 24);
+        let reference = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
+        for format in [
+            NumberFormat::Int16,
+            NumberFormat::Int16x8,
+            NumberFormat::Int8,
+        ] {
+            let options = QuantizeOptions {
+                format,
+                ..QuantizeOptions::default()
+            };
+            let q =
+                quantize(&desc, &calibration, &options).unwrap_or_else(|e| panic!("{format}: {e}"));
+            let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
+            let e = measure_error(&reference, &candidate, &validation).unwrap();
+            println!(
+                "{format}: max {:.3} % of the range",
+                100.0 * e.max_fraction_of_range
+            );
+            if format == NumberFormat::Int16 {
+                assert!(e.max_fraction_of_range <= 0.01, "{format}: {e:?}");
+            }
+        }
+    }
+}

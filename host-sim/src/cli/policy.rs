@@ -87,6 +87,10 @@ pub struct QuantizeArgs {
     /// Round weights with error feedback (GPTQ) on the calibration set instead of to nearest.
     #[arg(long)]
     pub error_feedback: bool,
+    /// Quantize the network as trained, without first equalizing the ranges of input features
+    /// and hidden channels (the f32 function is the same either way).
+    #[arg(long)]
+    pub no_equalize: bool,
     /// Where to write the fixed-point policy file.
     #[arg(long)]
     pub out: PathBuf,
@@ -356,6 +360,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         format: args.format.into(),
         headroom: args.headroom,
         error_feedback: args.error_feedback,
+        equalize: !args.no_equalize,
     };
     let q = quantize(&desc, &calib, &options)?;
     println!(

@@ -1,13 +1,16 @@
 //! Post-training quantization to the fixed-point formats, calibrated on recorded observations.
 //!
-//! Two schemes (see `rlfc_core::policy::quant` and `rlfc_core::policy::quant16`):
+//! Two schemes (see `rlfc_core::policy::quant` and `rlfc_core::policy::quant16`), both after
+//! one exact rewrite of the network: every input feature is rescaled to a calibration range of
+//! 1, the factor moved into the first layer's weights ([`QuantizeOptions::equalize`]).
 //!
 //! **int16 / int16x8** (the default is int16; int16x8 is CMSIS-NN s16 / TFLite 16x8):
 //! - weights: symmetric per output channel, `s_w[c] = max_i |W[c][i]| / 127` (int16: `/ 32767`);
 //! - activations: symmetric per tensor, zero point 0, `s = headroom * max |value| / 32767` from
 //!   the calibration run (`headroom` keeps unseen observations from saturating: the default 2
 //!   costs one of the 15 bits); hidden tanh outputs are Q0.15;
-//! - bias: `round(b / (s_in s_w[c]))` in i64;
+//! - bias: `round(b / (s_in s_w[c]))` in i64 (a channel whose bias would not fit, because its
+//!   weights are almost zero, gets a larger `s_w[c]`);
 //! - requantization: `s_in s_w[c] / s_target` as a Q31 multiplier and shift, `s_target` the
 //!   output scale, or 2^-12 for tanh layers;
 //! - last layer: tanh by the Q3.12 -> Q0.15 table, identity/ReLU with
@@ -90,6 +93,9 @@ pub struct QuantizeOptions {
     /// ([`gptq`](super::gptq)) instead of to nearest. Default off: on the random test actors
     /// it lowers the mean error by about a quarter (int8, int16x8) but not the max.
     pub error_feedback: bool,
+    /// Rescale every input feature to the same calibration range before quantizing
+    /// ([`equalize`]; the f32 function is unchanged). Default on.
+    pub equalize: bool,
 }
 
 impl Default for QuantizeOptions {
@@ -98,6 +104,7 @@ impl Default for QuantizeOptions {
             format: NumberFormat::Int16,
             headroom: 2.0,
             error_feedback: false,
+            equalize: true,
         }
     }
 }
@@ -148,6 +155,8 @@ fn asymmetric(min: f32, max: f32) -> (f32, i32) {
 /// each layer's input.
 struct Calibration {
     ranges: Vec<(f32, f32)>,
+    /// Per feature of the normalized observation: the largest magnitude seen.
+    input_max: Vec<f32>,
     moments: Option<Vec<SecondMoment>>,
 }
 
@@ -155,6 +164,7 @@ struct Calibration {
 fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
     let n_obs = policy.observations();
     let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); policy.layers().len() + 1];
+    let mut input_max = vec![0.0f32; n_obs];
     let mut moments = moments.then(|| {
         policy
             .layers()
@@ -166,6 +176,9 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
         let mut x = vec![0.0f32; n_obs];
         policy.normalization().apply(o, &mut x);
         update(&mut ranges[0], &x);
+        for (m, v) in input_max.iter_mut().zip(&x) {
+            *m = m.max(v.abs());
+        }
         for (index, range) in ranges.iter_mut().skip(1).enumerate() {
             let Some(layer) = policy.dense_f32(index) else {
                 break;
@@ -179,26 +192,75 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
             x = y;
         }
     }
-    Calibration { ranges, moments }
+    Calibration {
+        ranges,
+        input_max,
+        moments,
+    }
 }
 
-/// Per-channel weight scales `max_i |W[c][i]| / max_code` (1 for an all-zero row) and the
-/// codes: plain rounding, or with error feedback when `moment` is given.
+/// The same function with every input feature rescaled to a calibration range of 1: the input
+/// normalization divides feature `i` by its largest calibration magnitude `m_i`, and the first
+/// layer's column `i` is multiplied by `m_i` (features never seen non-zero are left alone).
+///
+/// Why: the input is quantized per tensor, with one scale for all features. A trained biped
+/// actor's observations span a factor of 10 or more (joint velocities up to about 6 next to
+/// angles below 0.5), so the small ones kept only a few of the 15 bits; after this each uses
+/// them all, and the per-channel weight scales absorb the factors. On the walking TD3 and DDPG
+/// actors it cuts the max int16 error 4x (host-sim/tests/policy_trained.rs). Hidden channels are
+/// not rescaled: some are silent in calibration and active later, and would then saturate.
+fn equalize(desc: &ActorDesc, calib: &Calibration) -> Result<ActorDesc, PolicyBuildError> {
+    let [offset, mut scale, action_scale, action_offset] = desc.affine()?;
+    let mut out = desc.clone();
+    if let Some(first) = out.layers.first_mut() {
+        for (i, &m) in calib.input_max.iter().enumerate() {
+            if m.is_finite() && m > 0.0 {
+                scale[i] /= m;
+                first
+                    .weights
+                    .iter_mut()
+                    .skip(i)
+                    .step_by(first.inputs)
+                    .for_each(|w| *w *= m);
+            }
+        }
+    }
+    out.input_offset = offset;
+    out.input_scale = scale;
+    out.action_scale = action_scale;
+    out.action_offset = action_offset;
+    Ok(out)
+}
+
+/// Per-channel weight scales `max_i |W[c][i]| / max_code` (1 for an all-zero row), raised where
+/// needed so that the channel's bias fits the accumulator (`|b| / (s_in s_w) <= bias_limit`),
+/// and the codes: plain rounding, or with error feedback when `moment` is given.
+///
+/// A raised scale only coarsens weights that are negligible next to their bias: a bias of more
+/// than `bias_limit` (2^39 for int16) accumulator units dwarfs `sum_i q_i x_i`, which is at most
+/// `inputs * 2^30` units. This is the case of a channel whose weights training has decayed to
+/// almost nothing.
 fn layer_codes(
     layer: &super::DenseLayer,
     max_code: i32,
+    s_in: f32,
+    bias_limit: f64,
     moment: Option<&SecondMoment>,
 ) -> (Vec<i32>, Vec<f32>) {
     let scales: Vec<f32> = layer
         .weights
         .chunks_exact(layer.inputs)
-        .map(|row| {
+        .zip(&layer.bias)
+        .map(|(row, &b)| {
             let max_abs = row.iter().fold(0.0f32, |m, w| m.max(w.abs()));
-            if max_abs > 0.0 {
+            let plain = if max_abs > 0.0 {
                 max_abs / max_code as f32
             } else {
                 1.0
-            }
+            };
+            let floor = (f64::from(b.abs()) / (f64::from(s_in) * bias_limit)) as f32;
+            // Above the floor by a margin, so that rounding cannot push the bias back out.
+            plain.max(floor * 1.001)
         })
         .collect();
     let codes = match moment {
@@ -241,7 +303,21 @@ pub fn quantize(
     }
     let f32_bytes = encode_f32(desc)?;
     let f32_policy = Policy::decode(&f32_bytes)?;
-    let calib = calibrate(&f32_policy, calibration, options.error_feedback);
+    let equalized;
+    let (desc, calib) = if options.equalize {
+        equalized = equalize(desc, &calibrate(&f32_policy, calibration, false))?;
+        let bytes = encode_f32(&equalized)?;
+        let policy = Policy::decode(&bytes)?;
+        (
+            &equalized,
+            calibrate(&policy, calibration, options.error_feedback),
+        )
+    } else {
+        (
+            desc,
+            calibrate(&f32_policy, calibration, options.error_feedback),
+        )
+    };
     let (params, layers) = match (options.format, options.format.q16_weights()) {
         (NumberFormat::Int8, _) => int8_params(desc, &calib)?,
         (_, Some(width)) => q16_params(desc, &calib, width, options.headroom)?,
@@ -283,10 +359,21 @@ fn q16_params(
     let last = desc.layers.len() - 1;
     for (index, layer) in desc.layers.iter().enumerate() {
         let (out_min, out_max) = ranges[index + 1];
+        let moment = calib.moments.as_ref().and_then(|m| m.get(index));
+        let (codes, weight_scales) = layer_codes(
+            layer,
+            width.max_code(),
+            s_in,
+            (MAX_BIAS_S64 / 2) as f64,
+            moment,
+        );
+        // A layer that stayed (almost) silent in calibration would get an output scale so small
+        // that the requantization ratio leaves the multiplier's range: keep the ratio <= 2^12.
+        let ratio_floor = weight_scales.iter().fold(0.0f32, |m, &s| m.max(s)) * s_in / 4096.0;
         let s_out = match (layer.activation, index == last) {
             (Activation::Tanh, _) => TANH_OUTPUT_SCALE,
-            (_, false) => symmetric((out_min, out_max), 32767.0),
-            (_, true) => symmetric((out_min, out_max), (1u32 << 23) as f32),
+            (_, false) => symmetric((out_min, out_max), 32767.0).max(ratio_floor),
+            (_, true) => symmetric((out_min, out_max), (1u32 << 23) as f32).max(ratio_floor),
         };
         let s_target = if layer.activation == Activation::Tanh {
             TANH_INPUT_SCALE
@@ -301,8 +388,6 @@ fn q16_params(
         };
         params.extend_from_slice(&quant.to_le_bytes());
         let (mut bias, mut multiplier, mut shift) = (Vec::new(), Vec::new(), Vec::new());
-        let moment = calib.moments.as_ref().and_then(|m| m.get(index));
-        let (codes, weight_scales) = layer_codes(layer, width.max_code(), moment);
         match width {
             WeightWidth::I8 => params.extend(codes.iter().map(|&q| q as i8 as u8)),
             WeightWidth::I16 => params.extend(codes.iter().flat_map(|&q| (q as i16).to_le_bytes())),
@@ -388,7 +473,7 @@ fn int8_params(
         params.extend_from_slice(&quant.to_le_bytes());
         let (mut bias, mut multiplier, mut shift) = (Vec::new(), Vec::new(), Vec::new());
         let moment = calib.moments.as_ref().and_then(|m| m.get(index));
-        let (codes, weight_scales) = layer_codes(layer, 127, moment);
+        let (codes, weight_scales) = layer_codes(layer, 127, s_in, f64::from(1u32 << 29), moment);
         for (c, (&s_w, row_codes)) in weight_scales
             .iter()
             .zip(codes.chunks_exact(layer.inputs))

@@ -1,0 +1,81 @@
+//! Fixed point on the walking biped actors that `rlfc task13` trained and exported
+//! (docs/results/task13/policies): int16 calibrated on 4,000 observations of episodes the f32
+//! policy walks, then measured on at least 10,000 held-out observations of other episodes. The
+//! bound is a max absolute error of 1 % of the action range.
+
+use std::path::PathBuf;
+
+use rlfc_core::policy::NumberFormat;
+use rlfc_host_sim::env::{EnvKind, make};
+use rlfc_host_sim::policy::{
+    ActorDesc, LoadedPolicy, QuantizeOptions, load, measure_error, quantize,
+};
+
+fn policy_file(algorithm: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/results/task13/policies")
+        .join(format!("biped-{algorithm}-best-f32.rlfp"))
+}
+
+/// Observations the f32 policy sees, episode after episode from `first_seed`, until at least
+/// `rows` are recorded.
+fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> Vec<f32> {
+    let mut env = make(EnvKind::Biped).unwrap();
+    let spec = env.spec().clone();
+    let (mut obs, mut action) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.act_dim()]);
+    let mut out = Vec::new();
+    let mut seed = first_seed;
+    while out.len() < rows * spec.obs_dim() {
+        env.reset(seed, &mut obs).unwrap();
+        for _ in 0..spec.max_steps {
+            out.extend_from_slice(&obs);
+            policy.forward(&obs, &mut action).unwrap();
+            if env.step(&action, &mut obs).unwrap().done() {
+                break;
+            }
+        }
+        seed += 1;
+    }
+    out
+}
+
+#[test]
+fn int16_stays_within_1_percent_on_the_trained_biped_actors() {
+    for algorithm in ["td3", "ddpg"] {
+        let reference = load(&policy_file(algorithm)).unwrap();
+        let desc = ActorDesc::from_policy(&reference.policy().unwrap()).unwrap();
+        let calibration = rollouts(&reference, 1_000, 4_000);
+        let validation = rollouts(&reference, 2_000, 10_000);
+        let n_obs = reference.observations();
+        for (format, equalize, error_feedback) in [
+            (NumberFormat::Int16, false, false),
+            (NumberFormat::Int16, true, false),
+            (NumberFormat::Int16x8, true, false),
+            (NumberFormat::Int16x8, true, true),
+        ] {
+            let options = QuantizeOptions {
+                format,
+                equalize,
+                error_feedback,
+                ..QuantizeOptions::default()
+            };
+            let q = quantize(&desc, &calibration, &options).unwrap();
+            let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
+            let e = measure_error(&reference, &candidate, &validation).unwrap();
+            println!(
+                "{algorithm} {format}, equalize {equalize}, error feedback {error_feedback}: \
+                 calibrated on {}, {} held-out observations: max {:.3e} mean {:.3e} = {:.3} % \
+                 of the range",
+                calibration.len() / n_obs,
+                e.samples,
+                e.max_abs,
+                e.mean_abs,
+                100.0 * e.max_fraction_of_range
+            );
+            assert!(e.samples >= 10_000);
+            if format == NumberFormat::Int16 && equalize {
+                assert!(e.max_fraction_of_range <= 0.01, "{algorithm}: {e:?}");
+            }
+        }
+    }
+}
