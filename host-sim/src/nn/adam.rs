@@ -72,6 +72,26 @@ pub struct Adam {
     v: Vec<f32>,
 }
 
+/// Gradients below this magnitude (2^-50, about 8.9e-16) count as 0 in the moments.
+const TINY_GRADIENT: f32 = 8.881_784e-16;
+/// Moments below this magnitude (2^-100, about 7.9e-31) are set to 0.
+const TINY_MOMENT: f32 = 7.888_609e-31;
+
+/// `x`, or 0 when `|x| < tiny`.
+///
+/// Why: a parameter whose gradient stops (a dead ReLU unit) has its moments decay geometrically,
+/// `v` by `beta2 = 0.999` per step, into the subnormal range, where every x86 multiply takes a
+/// microcode assist about 100 times slower than a normal one. Measured on a biped TD3 run, Adam
+/// took 70 % of the training time after 3000 episodes (docs/performance.md). Above these
+/// thresholds no product of the update is subnormal (`(1 - beta2) g^2 >= 2^-110`,
+/// `beta * moment >= 0.9 * 2^-100`), and what they drop is far below anything that moves a
+/// parameter: a gradient of 2^-50 changes `m / (sqrt(v) + epsilon)` by less than 1e-7 with
+/// `epsilon = 1e-8`.
+#[inline]
+fn flush(x: f32, tiny: f32) -> f32 {
+    if x.abs() < tiny { 0.0 } else { x }
+}
+
 /// Sum of squares with 16 independent partial sums, so that it vectorizes; the order is fixed,
 /// so the result is the same on every run.
 fn sum_of_squares(x: &[f32]) -> f32 {
@@ -125,14 +145,15 @@ impl Adam {
         let bias2 = 1.0 - o.beta2.powi(t);
         let step = o.learn_rate / bias1;
         let inv_bias2 = 1.0 / bias2;
-        for (((p, g), m), v) in params
+        for (((p, &g), m), v) in params
             .iter_mut()
             .zip(grads.iter())
             .zip(self.m.iter_mut())
             .zip(self.v.iter_mut())
         {
-            *m = o.beta1 * *m + (1.0 - o.beta1) * g;
-            *v = o.beta2 * *v + (1.0 - o.beta2) * g * g;
+            let g = flush(g, TINY_GRADIENT);
+            *m = flush(o.beta1 * *m + (1.0 - o.beta1) * g, TINY_MOMENT);
+            *v = flush(o.beta2 * *v + (1.0 - o.beta2) * g * g, TINY_MOMENT);
             *p -= step * *m / ((*v * inv_bias2).sqrt() + o.epsilon);
         }
     }
