@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::Td3;
 use crate::env::{Env, EnvError};
+use crate::train;
 
 /// Distance that counts as walking in the sense: at least 2 m in the 10 s episode.
 pub const WALK_DISTANCE_M: f64 = 2.0;
@@ -88,38 +89,20 @@ pub fn evaluate_episodes<E: Env + ?Sized>(
     seeds: &[u64],
     mut record: Option<&mut Vec<f32>>,
 ) -> Result<Vec<EpisodeEval>, EnvError> {
-    let spec = env.spec().clone();
-    let mut obs = vec![0.0f32; spec.obs_dim()];
-    let mut action = vec![0.0f32; spec.act_dim()];
-    let mut out = Vec::with_capacity(seeds.len());
-    for &seed in seeds {
-        env.reset(seed, &mut obs)?;
-        let (mut ret, mut steps, mut fell) = (0.0f64, 0usize, false);
-        while steps < spec.max_steps {
-            if let Some(rec) = record.as_deref_mut() {
-                rec.extend_from_slice(&obs);
-            }
-            agent.act(&obs, &mut action);
-            let step = env.step(&action, &mut obs)?;
-            steps += 1;
-            ret += f64::from(step.reward);
-            if step.terminated {
-                fell = true;
-                break;
-            }
-            if step.truncated {
-                break;
-            }
-        }
-        out.push(EpisodeEval {
-            seed,
-            ret,
-            distance: f64::from(env.distance()),
-            steps,
-            fell,
-        });
-    }
-    Ok(out)
+    let limit = env.spec().max_steps;
+    seeds
+        .iter()
+        .map(|&seed| {
+            let r = train::rollout(agent, env, seed, limit, record.as_deref_mut())?;
+            Ok(EpisodeEval {
+                seed,
+                ret: r.ret,
+                distance: r.distance,
+                steps: r.steps,
+                fell: r.fell,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -170,6 +170,53 @@ fn splitmix64(x: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// One greedy episode of [`rollout`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rollout {
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// The plant's distance at the end (metres for the biped).
+    pub distance: f64,
+    /// Whether the episode ended in a terminal state (a fall) rather than the step limit.
+    pub fell: bool,
+}
+
+/// Runs the greedy policy of `agent` for one episode from `seed`, at most `limit` steps. When
+/// `record` is given, every observation the actor saw is appended to it (row-major).
+pub fn rollout<E: Env + ?Sized>(
+    agent: &mut Td3,
+    env: &mut E,
+    seed: u64,
+    limit: usize,
+    mut record: Option<&mut Vec<f32>>,
+) -> Result<Rollout, EnvError> {
+    let mut obs = vec![0.0; env.spec().obs_dim()];
+    let mut action = vec![0.0; env.spec().act_dim()];
+    env.reset(seed, &mut obs)?;
+    let (mut ret, mut steps, mut fell) = (0.0f64, 0, false);
+    while steps < limit {
+        if let Some(rec) = record.as_deref_mut() {
+            rec.extend_from_slice(&obs);
+        }
+        agent.act(&obs, &mut action);
+        let step = env.step(&action, &mut obs)?;
+        steps += 1;
+        ret += f64::from(step.reward);
+        if step.done() {
+            fell = step.terminated;
+            break;
+        }
+    }
+    Ok(Rollout {
+        ret,
+        steps,
+        distance: f64::from(env.distance()),
+        fell,
+    })
+}
+
 /// Runs the greedy policy of `agent` for one episode per seed; at most `max_steps` steps each
 /// (0 = the plant's limit).
 pub fn evaluate<E: Env + ?Sized>(
@@ -178,31 +225,18 @@ pub fn evaluate<E: Env + ?Sized>(
     seeds: &[u64],
     max_steps: usize,
 ) -> Result<EvalResult, EnvError> {
-    let spec = env.spec().clone();
+    let spec = env.spec();
     let limit = if max_steps == 0 {
         spec.max_steps
     } else {
         max_steps.min(spec.max_steps)
     };
-    let mut obs = vec![0.0; spec.obs_dim()];
-    let mut action = vec![0.0; spec.act_dim()];
     let (mut returns, mut distances, mut all_steps) = (Vec::new(), Vec::new(), Vec::new());
     for &seed in seeds {
-        env.reset(seed, &mut obs)?;
-        let mut ret = 0.0f64;
-        let mut steps = 0;
-        while steps < limit {
-            agent.act(&obs, &mut action);
-            let step = env.step(&action, &mut obs)?;
-            steps += 1;
-            ret += f64::from(step.reward);
-            if step.done() {
-                break;
-            }
-        }
-        returns.push(ret);
-        all_steps.push(steps);
-        distances.push(f64::from(env.distance()));
+        let r = rollout(agent, env, seed, limit, None)?;
+        returns.push(r.ret);
+        all_steps.push(r.steps);
+        distances.push(r.distance);
     }
     let n = returns.len().max(1) as f64;
     let mean_return = returns.iter().sum::<f64>() / n;
