@@ -2,8 +2,9 @@
 //!
 //! "Best" is the checkpoint with the highest walk rate (>= 2 m without a fall) over the
 //! evaluation episodes, ties broken by the mean return. The fixed-point file is calibrated on
-//! the observations the f32 actor saw in its own evaluation episodes, and its action error is
-//! measured on those observations.
+//! the observations the actor saw in its own evaluation episodes, and its action error is
+//! measured on held-out observations: further greedy episodes from other seeds, until at least
+//! [`HELD_OUT_OBSERVATIONS`] are recorded.
 
 use std::path::PathBuf;
 
@@ -15,6 +16,9 @@ use super::{RunRecord, Task13Config, algo_name};
 use crate::env::{EnvKind, make};
 use crate::policy::{self, ActorMetadata, QuantizeOptions, encode_f32};
 use crate::train::{self, ActorFile, RunFiles};
+
+/// Held-out observations the fixed-point error is measured on (at least).
+pub const HELD_OUT_OBSERVATIONS: usize = 10_000;
 
 /// One exported policy pair.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -38,7 +42,7 @@ pub struct Exported {
     pub f32_bytes: usize,
     /// Size of the fixed-point file, bytes (0 without one).
     pub fixed_bytes: usize,
-    /// Largest action error of the fixed-point file against f32 on the calibration
+    /// Largest action error of the fixed-point file against f32 on the held-out
     /// observations, as a fraction of the action range.
     pub fixed_max_error_fraction: f64,
     /// Mean absolute action error of the fixed-point file.
@@ -92,6 +96,15 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
         let mut obs = Vec::new();
         let seeds: Vec<u64> = eval.episodes.iter().map(|e| e.seed).collect();
         evaluate_episodes(&mut agent, env.as_mut(), &seeds, Some(&mut obs))?;
+        // Held out: seeds after the evaluation seeds, episode by episode until enough.
+        let mut held_out = Vec::new();
+        let n_obs = env.spec().obs_dim();
+        let mut extra = seeds.len();
+        while held_out.len() < HELD_OUT_OBSERVATIONS * n_obs && extra < seeds.len() + 1000 {
+            let seed = train::eval_seed(extra);
+            evaluate_episodes(&mut agent, env.as_mut(), &[seed], Some(&mut held_out))?;
+            extra += 1;
+        }
         let base = format!("biped-{}-best", algo_name(algorithm));
         let f32_file = dir.join(format!("{base}-f32.rlfp"));
         crate::io::write_atomic(&f32_file, &f32_bytes)?;
@@ -116,7 +129,7 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
             Ok(quantized) => {
                 let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
                 let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
-                let error = policy::measure_error(&reference, &candidate, &obs)?;
+                let error = policy::measure_error(&reference, &candidate, &held_out)?;
                 let fixed_file = dir.join(format!("{base}-fixed.rlfp"));
                 crate::io::write_atomic(&fixed_file, &quantized.bytes)?;
                 x.fixed_file = Some(fixed_file);

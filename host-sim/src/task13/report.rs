@@ -428,7 +428,14 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
                 x.f32_bytes,
             );
         }
-        let _ = writeln!(md);
+        let samples = outcome.exports.iter().map(|x| x.error_samples).min();
+        let _ = writeln!(
+            md,
+            "\nThe fixed-point file is calibrated on the observations of the checkpoint's \
+             evaluation episodes; its error is measured on at least {} held-out observations \
+             from further greedy episodes with other seeds.\n",
+            samples.unwrap_or(0)
+        );
     }
     let _ = writeln!(
         md,

@@ -160,7 +160,12 @@ pub fn episode_seed(run_seed: u64, episode: usize) -> u64 {
 
 /// Seeds of the greedy evaluation episodes: the same for every run and every checkpoint.
 pub fn eval_seeds(n: usize) -> Vec<u64> {
-    (0..n as u64).map(|i| splitmix64(0x5EED_E7A1 + i)).collect()
+    (0..n).map(eval_seed).collect()
+}
+
+/// The `i`-th evaluation seed (`eval_seeds(n)` is the first `n`).
+pub fn eval_seed(i: usize) -> u64 {
+    splitmix64(0x5EED_E7A1 + i as u64)
 }
 
 fn splitmix64(x: u64) -> u64 {
