@@ -207,7 +207,7 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
 /// actor's observations span a factor of 10 or more (joint velocities up to about 6 next to
 /// angles below 0.5), so the small ones kept only a few of the 15 bits; after this each uses
 /// them all, and the per-channel weight scales absorb the factors. On the walking TD3 and DDPG
-/// actors it cuts the max int16 error 4x (host-sim/tests/policy_trained.rs). Hidden channels are
+/// actors it cuts the max int16 error 2x to 12x (host-sim/tests/policy_trained.rs). Hidden channels are
 /// not rescaled: some are silent in calibration and active later, and would then saturate.
 fn equalize(desc: &ActorDesc, calib: &Calibration) -> Result<ActorDesc, PolicyBuildError> {
     let [offset, mut scale, action_scale, action_offset] = desc.affine()?;
