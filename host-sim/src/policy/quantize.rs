@@ -155,8 +155,6 @@ fn asymmetric(min: f32, max: f32) -> (f32, i32) {
 /// each layer's input.
 struct Calibration {
     ranges: Vec<(f32, f32)>,
-    /// Per feature of the normalized observation: the largest magnitude seen.
-    input_max: Vec<f32>,
     moments: Option<Vec<SecondMoment>>,
 }
 
@@ -164,7 +162,6 @@ struct Calibration {
 fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
     let n_obs = policy.observations();
     let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); policy.layers().len() + 1];
-    let mut input_max = vec![0.0f32; n_obs];
     let mut moments = moments.then(|| {
         policy
             .layers()
@@ -176,9 +173,6 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
         let mut x = vec![0.0f32; n_obs];
         policy.normalization().apply(o, &mut x);
         update(&mut ranges[0], &x);
-        for (m, v) in input_max.iter_mut().zip(&x) {
-            *m = m.max(v.abs());
-        }
         for (index, range) in ranges.iter_mut().skip(1).enumerate() {
             let Some(layer) = policy.dense_f32(index) else {
                 break;
@@ -192,11 +186,7 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
             x = y;
         }
     }
-    Calibration {
-        ranges,
-        input_max,
-        moments,
-    }
+    Calibration { ranges, moments }
 }
 
 /// The same function with every input feature rescaled to a calibration range of 1: the input
@@ -209,11 +199,24 @@ fn calibrate(policy: &Policy<'_>, obs: &[f32], moments: bool) -> Calibration {
 /// them all, and the per-channel weight scales absorb the factors. On the walking TD3 and DDPG
 /// actors it cuts the max int16 error 2x to 12x (host-sim/tests/policy_trained.rs). Hidden channels are
 /// not rescaled: some are silent in calibration and active later, and would then saturate.
-fn equalize(desc: &ActorDesc, calib: &Calibration) -> Result<ActorDesc, PolicyBuildError> {
+fn equalize(
+    desc: &ActorDesc,
+    policy: &Policy<'_>,
+    obs: &[f32],
+) -> Result<ActorDesc, PolicyBuildError> {
+    let n_obs = policy.observations();
+    let mut input_max = vec![0.0f32; n_obs];
+    let mut x = vec![0.0f32; n_obs];
+    for o in obs.chunks_exact(n_obs) {
+        policy.normalization().apply(o, &mut x);
+        for (m, v) in input_max.iter_mut().zip(&x) {
+            *m = m.max(v.abs());
+        }
+    }
     let [offset, mut scale, action_scale, action_offset] = desc.affine()?;
     let mut out = desc.clone();
     if let Some(first) = out.layers.first_mut() {
-        for (i, &m) in calib.input_max.iter().enumerate() {
+        for (i, &m) in input_max.iter().enumerate() {
             if m.is_finite() && m > 0.0 {
                 scale[i] /= m;
                 first
@@ -305,7 +308,7 @@ pub fn quantize(
     let f32_policy = Policy::decode(&f32_bytes)?;
     let equalized;
     let (desc, calib) = if options.equalize {
-        equalized = equalize(desc, &calibrate(&f32_policy, calibration, false))?;
+        equalized = equalize(desc, &f32_policy, calibration)?;
         let bytes = encode_f32(&equalized)?;
         let policy = Policy::decode(&bytes)?;
         (
