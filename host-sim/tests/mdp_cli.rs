@@ -382,3 +382,35 @@ fn homework_writes_its_outputs_and_answers_task_12() {
         assert!(len > 0, "{file} missing or empty");
     }
 }
+
+/// `rlfc ... | head`: when the reader closes the pipe, rlfc ends quietly with success instead
+/// of panicking on the next write.
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/results/task13/policies/biped-td3-best-f32.rlfp");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rlfc"))
+        .args(["policy", "eval", "--random", "200000"])
+        .arg(&policy)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("cannot run rlfc");
+    let mut first = String::new();
+    let stdout = child.stdout.take().expect("piped stdout");
+    BufReader::new(stdout)
+        .read_line(&mut first)
+        .expect("reading the first line");
+    // The reader is dropped here: the pipe is closed with most of the output unwritten.
+    assert_eq!(first.trim().split(',').count(), 6, "first line: {first}");
+    let output = child.wait_with_output().expect("waiting for rlfc");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        output.status.success(),
+        "exit {:?}: {stderr}",
+        output.status
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -235,7 +235,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     };
     let mut out: Vec<Measurement> = Vec::new();
     let mut record = |name: String, threads: usize, value: f64, unit: &str| {
-        println!("{name:<44} threads {threads}: {value:>12.2} {unit}");
+        outln!("{name:<44} threads {threads}: {value:>12.2} {unit}");
         out.push(Measurement {
             name,
             threads,

@@ -61,12 +61,12 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .zip(&result.distances)
         .enumerate()
     {
-        println!(
+        outln!(
             "episode {:>3}: return {r:>10.2}, {s} steps, distance {d:.3} m",
             i + 1
         );
     }
-    println!(
+    outln!(
         "mean return {:.2} +- {:.2} over {} episodes; mean steps {:.1}; mean distance {:.3} m",
         result.mean_return,
         result.std_return,

@@ -94,7 +94,7 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     if let Some(out) = &args.write_standing_pd {
         let desc = crate::hil::standing_pd_actor(&BipedOptions::default())?;
         crate::io::write_atomic(out, &crate::policy::encode_f32(&desc)?)?;
-        println!("wrote {}", out.display());
+        outln!("wrote {}", out.display());
         return Ok(());
     }
     let Some(path) = args.policy.clone() else {
@@ -140,7 +140,7 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
         }
     };
     let figures = PolicyFigures::new(&report, &host, qemu.as_ref());
-    print!("{}", figures.render(&report));
+    out!("{}", figures.render(&report));
     if let Some(json) = &args.json {
         write_json_atomic(
             json,
@@ -150,7 +150,7 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
                 report: &report,
             },
         )?;
-        println!("report: {}", json.display());
+        outln!("report: {}", json.display());
     }
     Ok(())
 }
@@ -443,10 +443,10 @@ fn run_mdp_session(args: &HilArgs) -> anyhow::Result<()> {
         );
     }
     render_stats(&mut s, d);
-    print!("{s}");
+    out!("{s}");
     if let Some(json) = &args.json {
         write_json_atomic(json, &report)?;
-        println!("report: {}", json.display());
+        outln!("report: {}", json.display());
     }
     if !report.learned_optimal {
         bail!("the device did not learn the optimal policy");

@@ -200,7 +200,7 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
     let _ = writeln!(md, "Total wall time: {:.0} s.", t0.elapsed().as_secs_f64());
     let path = out.join("report.md");
     crate::io::write_atomic(&path, md.as_bytes())?;
-    println!("report: {}", path.display());
+    outln!("report: {}", path.display());
     Ok(())
 }
 

@@ -339,12 +339,12 @@ fn homework(args: HomeworkArgs) -> anyhow::Result<()> {
     let report = run_homework(&options).map_err(|e| anyhow::anyhow!("{e}"))?;
     let files = write_outputs(&report, &args.out)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print!("{}", render_text(&report));
-        println!("\nwrote:");
+        out!("{}", render_text(&report));
+        outln!("\nwrote:");
         for f in files {
-            println!("  {}", f.display());
+            outln!("  {}", f.display());
         }
     }
     Ok(())
@@ -449,10 +449,10 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
         saved: args.out.as_ref().map(|p| p.display().to_string()),
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "trained {} on {}: {} episodes, {} steps, stopped by {}; final AverageReward {:.3} (optimal expected return {}), epsilon {:.4}",
         crate::mdp::method_name(agent.method),
         out.spec,
@@ -466,7 +466,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     );
     print_comparison(&comparison);
     if let Some(saved) = &out.saved {
-        println!("saved the table to {saved}");
+        outln!("saved the table to {saved}");
     }
     Ok(())
 }
@@ -477,12 +477,12 @@ fn print_comparison(comparison: &[crate::mdp::StateComparison]) {
     }
     let matches = comparison.iter().filter(|c| c.policy_matches).count();
     let worst = comparison.iter().map(|c| c.max_q_error).fold(0.0, f32::max);
-    println!(
+    outln!(
         "against DP: greedy policy optimal in {matches}/{} states, max |Q - Q*| = {worst:.4}",
         comparison.len()
     );
     for c in comparison.iter().filter(|c| !c.policy_matches).take(10) {
-        println!(
+        outln!(
             "  {}: learned {} (max Q {:.3}), optimal {} (V* {:.3})",
             c.state,
             c.learned_action,
@@ -541,14 +541,17 @@ fn solve_spec(args: SolveArgs) -> anyhow::Result<()> {
         states,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "{:?} iteration, discount {}: converged in {} sweeps ({} improvements)",
-        args.method, args.discount, out.iterations, out.improvements
+        args.method,
+        args.discount,
+        out.iterations,
+        out.improvements
     );
-    println!("{:<10} {:>10}  {:<8} Q(s,:)", "state", "V*", "action");
+    outln!("{:<10} {:>10}  {:<8} Q(s,:)", "state", "V*", "action");
     for s in &out.states {
         let q: Vec<String> =
             s.q.iter()
@@ -560,7 +563,7 @@ fn solve_spec(args: SolveArgs) -> anyhow::Result<()> {
                     }
                 })
                 .collect();
-        println!(
+        outln!(
             "{:<10} {:>10.4}  {:<8} {}",
             s.state,
             s.v,
@@ -586,11 +589,11 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
     let run = simulate(mdp, &q, start, args.max_steps, args.seed)
         .map_err(|e| anyhow::anyhow!("{}", describe(&e, mdp)))?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&run)?);
+        outln!("{}", serde_json::to_string_pretty(&run)?);
         return Ok(());
     }
     for s in &run.trajectory {
-        println!(
+        outln!(
             "step {:>3}: {} --{}--> {}  reward {}{}",
             s.step,
             s.state,
@@ -600,7 +603,7 @@ fn sim(args: SimArgs) -> anyhow::Result<()> {
             if s.done { "  (terminal)" } else { "" }
         );
     }
-    println!(
+    outln!(
         "start {}, {} steps, cumulative reward {}{}",
         run.start_state,
         run.trajectory.len(),

@@ -1,6 +1,18 @@
 //! The `rlfc` command line: one module per subcommand, each a clap `Args` struct and a `run`.
 
+use std::io::Write;
+
 use clap::{Parser, Subcommand};
+
+/// `print!` for a command's output on stdout: see [`write_stdout`].
+macro_rules! out {
+    ($($arg:tt)*) => { $crate::cli::write_stdout(format_args!($($arg)*), false) };
+}
+
+/// `println!` for a command's output on stdout: see [`write_stdout`].
+macro_rules! outln {
+    ($($arg:tt)*) => { $crate::cli::write_stdout(format_args!($($arg)*), true) };
+}
 
 pub mod bench;
 pub mod eval;
@@ -59,5 +71,27 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Render(args) => render::run(args),
         Command::Hil(args) => hil::run(args),
         Command::Bench(args) => bench::run(args),
+    }
+}
+
+/// Writes a command's output to stdout. When the reader has gone (`rlfc policy eval ... | head`),
+/// the process ends quietly with success, as a Unix tool ends on SIGPIPE, where `println!`
+/// would panic; any other write error ends it with one `error:` line and exit code 1. Files
+/// are written atomically (temp file, then rename), so ending here leaves none half written.
+pub fn write_stdout(args: std::fmt::Arguments<'_>, newline: bool) {
+    let mut stdout = std::io::stdout().lock();
+    let written = stdout.write_fmt(args).and_then(|()| {
+        if newline {
+            stdout.write_all(b"\n")
+        } else {
+            Ok(())
+        }
+    });
+    if let Err(e) = written {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(1);
     }
 }

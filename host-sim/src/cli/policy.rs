@@ -179,7 +179,7 @@ pub fn run(args: PolicyArgs) -> anyhow::Result<()> {
 fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
     let bytes =
         std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
-    print!("{}", describe(&args.file, &bytes));
+    out!("{}", describe(&args.file, &bytes));
     Policy::decode(&bytes)
         .with_context(|| format!("{} is not a valid policy", args.file.display()))?;
     Ok(())
@@ -363,7 +363,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         equalize: !args.no_equalize,
     };
     let q = quantize(&desc, &calib, &options)?;
-    println!(
+    outln!(
         "format {}, headroom {}, rounding {}",
         options.format,
         options.headroom,
@@ -373,11 +373,11 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
             "to nearest"
         }
     );
-    println!(
+    outln!(
         "layer  act       input scale  zero  output scale  zero  weight scales            f32 output range"
     );
     for l in &q.layers {
-        println!(
+        outln!(
             "{:>5}  {:<8}  {:>11.4e}  {:>4}  {:>12.4e}  {:>4}  [{:.3e}, {:.3e}]  [{:.3}, {:.3}]",
             l.layer,
             l.activation,
@@ -392,7 +392,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         );
     }
     let print = |what: &str, e: &crate::policy::ErrorStats| {
-        println!(
+        outln!(
             "{what}: {} observations, action error max {:.3e} mean {:.3e} ({:.3} % of the action range)",
             e.samples,
             e.max_abs,
@@ -412,7 +412,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         None => None,
     };
     write_atomic(&args.out, &q.bytes)?;
-    println!(
+    outln!(
         "wrote {} ({} bytes; f32 file {} bytes)",
         args.out.display(),
         q.bytes.len(),
@@ -449,13 +449,13 @@ fn eval(args: &EvalArgs) -> anyhow::Result<()> {
     match &args.out {
         Some(path) => {
             write_atomic(path, text.as_bytes())?;
-            println!(
+            outln!(
                 "wrote {} actions to {}",
                 actions.len() / policy.actions(),
                 path.display()
             );
         }
-        None => print!("{text}"),
+        None => out!("{text}"),
     }
     Ok(())
 }
@@ -470,7 +470,7 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     }
     let obs = observations(&args.source, reference.observations())?;
     let e = measure_error(&reference, &candidate, &obs)?;
-    println!(
+    outln!(
         "{} observations: action error max {:.3e} mean {:.3e} ({:.3} % of the action range)",
         e.samples,
         e.max_abs,
@@ -487,6 +487,6 @@ fn random(args: &RandomArgs) -> anyhow::Result<()> {
     let desc = random_actor(&args.sizes, args.init, args.seed);
     let bytes = encode_f32(&desc)?;
     write_atomic(&args.out, &bytes)?;
-    println!("wrote {} ({} bytes)", args.out.display(), bytes.len());
+    outln!("wrote {} ({} bytes)", args.out.display(), bytes.len());
     Ok(())
 }

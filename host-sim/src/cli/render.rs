@@ -147,7 +147,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         &path("json"),
         &serde_json::json!({ "summary": summary, "options": options, "controller": rollout.controller, "seed": args.seed }),
     )?;
-    println!(
+    outln!(
         "{}: {} steps ({:.2} s), distance {:.3} m, return {:.2}, {}; max joint separation {:.2e} m, max foot penetration {:.2e} m",
         rollout.controller,
         summary.steps,
@@ -162,7 +162,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         summary.max_joint_separation,
         summary.max_foot_penetration,
     );
-    println!(
+    outln!(
         "wrote {}.{{gif,png,csv,json}}",
         args.out.join(&stem).display()
     );

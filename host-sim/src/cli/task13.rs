@@ -88,13 +88,13 @@ pub fn command_line() -> String {
 pub fn run(args: Task13Args) -> anyhow::Result<()> {
     let config = args.config();
     let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
-    println!(
+    outln!(
         "report: {} ({:.0} s)",
         config.out.join("report.md").display(),
         outcome.wall_seconds
     );
     for x in &outcome.exports {
-        println!(
+        outln!(
             "best {} at {} episodes: walk rate {:.0} %, policies {} and {}",
             x.run,
             x.episode,

@@ -312,7 +312,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         args.threads,
         &mut progress,
     )?;
-    println!(
+    outln!(
         "{} episodes, {} steps, {:.0} steps/s; final AverageReward {:.2}, EpisodeQ0 {:.2}{}",
         summary.episodes,
         summary.total_agent_steps,
@@ -323,6 +323,6 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             .final_eval_return
             .map_or(String::new(), |e| format!(", last evaluation {e:.2}"))
     );
-    println!("run files in {}", out.display());
+    outln!("run files in {}", out.display());
     Ok(())
 }
