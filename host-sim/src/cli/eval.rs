@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::env::make;
+use crate::env::{EnvKind, make};
 use crate::train::{eval_seeds, evaluate, load_agent};
 
 /// Arguments of `rlfc eval`.
@@ -54,6 +54,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &eval_seeds(args.episodes),
         args.max_steps,
     )?;
+    // Distance only for plants that travel (the biped); the pendulum's is always 0.
+    let travels = file.config.env == EnvKind::Biped;
     for (i, ((r, s), d)) in result
         .returns
         .iter()
@@ -61,18 +63,24 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .zip(&result.distances)
         .enumerate()
     {
-        outln!(
-            "episode {:>3}: return {r:>10.2}, {s} steps, distance {d:.3} m",
-            i + 1
-        );
+        let distance = if travels {
+            format!(", distance {d:.3} m")
+        } else {
+            String::new()
+        };
+        outln!("episode {:>3}: return {r:>10.2}, {s} steps{distance}", i + 1);
     }
+    let distance = if travels {
+        format!("; mean distance {:.3} m", result.mean_distance)
+    } else {
+        String::new()
+    };
     outln!(
-        "mean return {:.2} +- {:.2} over {} episodes; mean steps {:.1}; mean distance {:.3} m",
+        "mean return {:.2} +- {:.2} over {} episodes; mean steps {:.1}{distance}",
         result.mean_return,
         result.std_return,
         result.returns.len(),
         result.mean_steps,
-        result.mean_distance
     );
     if let Some(out) = &args.json {
         crate::io::write_json_atomic(out, &result)
