@@ -127,7 +127,11 @@ fn main() -> anyhow::Result<()> {
         }
         let exact: Vec<Vec<f32>> = validation
             .chunks_exact(n_obs)
-            .map(|o| forward(&desc, &affine, o, &Rounding::None).pop().unwrap_or_default())
+            .map(|o| {
+                forward(&desc, &affine, o, &Rounding::None)
+                    .pop()
+                    .unwrap_or_default()
+            })
             .collect();
         let max_error = |r: &Rounding| {
             validation
@@ -135,7 +139,9 @@ fn main() -> anyhow::Result<()> {
                 .zip(&exact)
                 .map(|(o, a)| {
                     let b = forward(&desc, &affine, o, r).pop().unwrap_or_default();
-                    a.iter().zip(&b).fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
+                    a.iter()
+                        .zip(&b)
+                        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
                 })
                 .fold(0.0f32, f32::max)
                 / 2.0

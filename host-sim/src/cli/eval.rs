@@ -68,7 +68,10 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         } else {
             String::new()
         };
-        outln!("episode {:>3}: return {r:>10.2}, {s} steps{distance}", i + 1);
+        outln!(
+            "episode {:>3}: return {r:>10.2}, {s} steps{distance}",
+            i + 1
+        );
     }
     let distance = if travels {
         format!("; mean distance {:.3} m", result.mean_distance)

@@ -100,7 +100,46 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     let Some(path) = args.policy.clone() else {
         bail!("--policy FILE or --mdp is required");
     };
-    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    let deployment = deploy(&args, &path)?;
+    out!("{}", deployment.render());
+    if let Some(json) = &args.json {
+        deployment.write_json(json)?;
+        outln!("report: {}", json.display());
+    }
+    Ok(())
+}
+
+/// A policy deployed by [`deploy`]: the headline figures and the runs behind them.
+pub(crate) struct Deployment {
+    /// The headline figures.
+    pub(crate) figures: PolicyFigures,
+    host: Vec<DirectEpisode>,
+    report: HilReport,
+}
+
+impl Deployment {
+    /// The text `rlfc hil` prints.
+    fn render(&self) -> String {
+        self.figures.render(&self.report)
+    }
+
+    /// Writes what `rlfc hil --json` writes: figures, host episodes, device report.
+    pub(crate) fn write_json(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        write_json_atomic(
+            path,
+            &PolicyJson {
+                figures: &self.figures,
+                host: &self.host,
+                report: &self.report,
+            },
+        )
+    }
+}
+
+/// Runs the policy file at `path` on the host and on the board `args` selects (the simulated
+/// MCU, or the firmware under QEMU with `--qemu`), closing the loop around `args.plant`.
+pub(crate) fn deploy(args: &HilArgs, path: &std::path::Path) -> anyhow::Result<Deployment> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let policy = rlfc_core::policy::Policy::decode(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let (obs, act) = (policy.observations(), policy.actions());
@@ -132,27 +171,19 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     let (report, qemu) = match native {
         Some(report) => (report, None),
         None => {
-            let elf = build_firmware(&FirmwareKind::Control(path.clone()))?;
-            let mut device = QemuDevice::spawn(&elf, &qemu_options(&args))?;
+            let elf = build_firmware(&FirmwareKind::Control(path.to_path_buf()))?;
+            let mut device = QemuDevice::spawn(&elf, &qemu_options(args))?;
             let report = run_control(&mut *plant, &mut device, &options)?;
             let memory = elf_memory(&elf)?;
             (report, Some((device, memory)))
         }
     };
     let figures = PolicyFigures::new(&report, &host, qemu.as_ref());
-    out!("{}", figures.render(&report));
-    if let Some(json) = &args.json {
-        write_json_atomic(
-            json,
-            &PolicyJson {
-                figures: &figures,
-                host: &host,
-                report: &report,
-            },
-        )?;
-        outln!("report: {}", json.display());
-    }
-    Ok(())
+    Ok(Deployment {
+        figures,
+        host,
+        report,
+    })
 }
 
 fn qemu_options(args: &HilArgs) -> QemuOptions {
@@ -213,13 +244,18 @@ fn policy_runs_dyn(
 
 /// The report's headline figures.
 #[derive(Debug, Serialize)]
-struct PolicyFigures {
-    device: String,
+pub(crate) struct PolicyFigures {
+    /// Where the policy ran (the simulated board or QEMU's Cortex-M4F).
+    pub(crate) device: String,
     episodes: usize,
-    mean_return: f32,
-    host_mean_return: f32,
-    return_ratio: f32,
-    mean_distance: f32,
+    /// Mean return on the device.
+    pub(crate) mean_return: f32,
+    /// Mean return of the host reference run.
+    pub(crate) host_mean_return: f32,
+    /// `mean_return / host_mean_return`.
+    pub(crate) return_ratio: f32,
+    /// Mean distance walked on the device (the biped), metres.
+    pub(crate) mean_distance: f32,
     host_mean_distance: f32,
     /// Instructions per policy step (QEMU only, from -icount).
     instructions_per_step: Option<f64>,

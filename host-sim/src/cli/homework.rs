@@ -17,7 +17,7 @@ use clap::Args;
 use indicatif::MultiProgress;
 
 use crate::agent::Algorithm;
-use crate::cli::hil::{HilArgs, PlantKind};
+use crate::cli::hil::{HilArgs, PlantKind, PolicyFigures, deploy};
 use crate::mdp::homework::{HomeworkOptions, run_homework_to_dir};
 use crate::task13::{self, BipedPreset, Task13Config};
 
@@ -182,6 +182,14 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
                         if qemu { "qemu" } else { "native" }
                     ));
                     let figures = deployment_check(file, qemu, &json)?;
+                    outln!(
+                        "deployed {} on {}: return {:.1} ({:.3} of the host's), details {}",
+                        file_name(file),
+                        figures.device,
+                        figures.mean_return,
+                        figures.return_ratio,
+                        json.display()
+                    );
                     let _ = writeln!(
                         md,
                         "| `{}` | {} | {:.1} | {:.1} | {:.3} | {:.2} |",
@@ -204,24 +212,9 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The figures of a deployment run this report shows (a subset of `rlfc hil --json`).
-#[derive(Debug, serde::Deserialize)]
-struct Figures {
-    device: String,
-    mean_return: f32,
-    host_mean_return: f32,
-    return_ratio: f32,
-    mean_distance: f32,
-}
-
-#[derive(Debug, serde::Deserialize)]
-struct HilJson {
-    figures: Figures,
-}
-
-/// Runs `rlfc hil --policy FILE --plant biped --episodes 3 [--qemu] --json JSON` and reads back
-/// its figures.
-fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<Figures> {
+/// Runs what `rlfc hil --policy FILE --plant biped --episodes 3 [--qemu] --json JSON` runs,
+/// writes its JSON, and returns its figures.
+fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<PolicyFigures> {
     let args = HilArgs {
         policy: Some(policy.to_path_buf()),
         write_standing_pd: None,
@@ -236,12 +229,9 @@ fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<Fi
         icount_shift: 3,
         json: Some(json.to_path_buf()),
     };
-    super::hil::run(args)?;
-    let text =
-        std::fs::read_to_string(json).with_context(|| format!("reading {}", json.display()))?;
-    let parsed: HilJson =
-        serde_json::from_str(&text).with_context(|| format!("decoding {}", json.display()))?;
-    Ok(parsed.figures)
+    let deployment = deploy(&args, policy)?;
+    deployment.write_json(json)?;
+    Ok(deployment.figures)
 }
 
 fn file_name(p: &Path) -> String {
