@@ -414,3 +414,52 @@ fn a_closed_stdout_ends_the_command_quietly() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+/// Bad options of the other commands: one `error:` line each, naming the option, never a
+/// silent fallback.
+#[test]
+fn bad_options_of_the_policy_commands_are_one_clear_error() {
+    let policy = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../docs/results/task13/policies/biped-td3-best-f32.rlfp")
+        .display()
+        .to_string();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let out = dir.path().join("q.rlfp").display().to_string();
+    for headroom in ["nan", "0.5", "inf"] {
+        fails_with(
+            &[
+                "policy",
+                "quantize",
+                &policy,
+                "--random",
+                "10",
+                "--headroom",
+                headroom,
+                "--out",
+                &out,
+            ],
+            "--headroom must be a number of at least 1",
+        );
+    }
+    assert!(!dir.path().join("q.rlfp").exists(), "nothing written");
+    fails_with(
+        &[
+            "hil",
+            "--policy",
+            &policy,
+            "--plant",
+            "biped",
+            "--episodes",
+            "1",
+            "--steps",
+            "0",
+        ],
+        "--steps must be at least 1",
+    );
+    // The I/O error is said once, not once per level of the error chain.
+    let missing = dir.path().join("no-such-run").display().to_string();
+    let output = rlfc(&["eval", &missing]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}");
+}

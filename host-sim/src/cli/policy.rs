@@ -333,6 +333,12 @@ fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
 }
 
 fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
+    if !(args.headroom.is_finite() && args.headroom >= 1.0) {
+        bail!(
+            "--headroom must be a number of at least 1, got {}",
+            args.headroom
+        );
+    }
     let bytes =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let policy =

@@ -27,13 +27,14 @@ const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT1";
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum CheckpointError {
-    /// The file could not be read.
-    #[error("reading {path}: {source}")]
+    /// The file could not be read. (The I/O error is part of the message, not a `source`, so
+    /// that an error chain prints it once.)
+    #[error("reading {path}: {error}")]
     Read {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not of the expected kind or version.
     #[error("{0} is not an rlfc {1} file (bad magic)")]
@@ -203,9 +204,9 @@ fn decode<T: for<'de> Deserialize<'de>>(
     magic: &[u8; 8],
     kind: &'static str,
 ) -> Result<T, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+    let bytes = std::fs::read(path).map_err(|error| CheckpointError::Read {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     let body = bytes
         .strip_prefix(magic.as_slice())
