@@ -50,9 +50,11 @@ fn a_tiny_study_trains_evaluates_exports_and_reports() {
         "After 3 episodes",
         "After 6 episodes",
         "What the numbers show",
+        "2 runs, up to",
     ] {
         assert!(report.contains(needle), "report lacks {needle}");
     }
+    assert!(outcome.runs.iter().all(|r| r.trained_now));
     let csv = std::fs::read_to_string(dir.path().join("checkpoints.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2 * 4);
     for png in ["learning_curves.png", "checkpoints.png"] {
@@ -83,7 +85,13 @@ fn a_tiny_study_trains_evaluates_exports_and_reports() {
             a.label()
         );
         assert_eq!(a.evals, b.evals);
+        assert!(!b.trained_now, "{}", b.label());
     }
+    let report_again = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(
+        report_again.contains("This invocation trained none of the 2 runs"),
+        "{report_again}"
+    );
     let csv_again = std::fs::read_to_string(dir.path().join("checkpoints.csv")).unwrap();
     assert_eq!(csv, csv_again);
 }

@@ -189,6 +189,10 @@ pub struct RunRecord {
     pub summary: TrainSummary,
     /// The evaluation of every checkpoint, in episode order.
     pub evals: Vec<CheckpointEval>,
+    /// Whether this invocation trained the run (false: it was finished by an earlier one with
+    /// the same `--out`).
+    #[serde(default)]
+    pub trained_now: bool,
 }
 
 impl RunRecord {
@@ -322,6 +326,7 @@ fn train_and_evaluate(
 
     let done: Option<TrainSummary> =
         read_json(&files.summary()).filter(|s: &TrainSummary| s.episodes >= config.episodes);
+    let trained_now = done.is_none();
     let summary = match done {
         Some(summary) => summary,
         None => {
@@ -375,6 +380,7 @@ fn train_and_evaluate(
         wall_seconds: timing.wall_seconds,
         summary,
         evals,
+        trained_now,
     })
 }
 

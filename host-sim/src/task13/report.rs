@@ -271,6 +271,25 @@ fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<
     crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())
 }
 
+/// How many of the runs this invocation trained, and how many at a time.
+fn trained_line(outcome: &Task13Outcome) -> String {
+    let total = outcome.runs.len();
+    let trained = outcome.runs.iter().filter(|r| r.trained_now).count();
+    let jobs = outcome.config.jobs.clamp(1, total.max(1));
+    match trained {
+        0 => format!(
+            "This invocation trained none of the {total} runs (all were finished by earlier \
+             invocations with the same `--out`); it evaluated them (reusing cached evaluations), \
+             exported and reported."
+        ),
+        t if t == total => format!("{total} runs, up to {jobs} at a time."),
+        t => format!(
+            "This invocation trained {t} of the {total} runs, up to {jobs} at a time; the others \
+             were finished by earlier invocations with the same `--out`."
+        ),
+    }
+}
+
 fn fmt_pm(values: &[f64], digits: usize) -> String {
     let (m, s) = mean_std(values);
     format!("{m:.digits$} +- {s:.digits$}")
@@ -284,14 +303,14 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
     let _ = writeln!(
         md,
         "Preset `{}`, {} episodes per run, checkpoints at {:?}, seeds {:?}, {} greedy evaluation \
-         episodes per checkpoint (the same seeds for every checkpoint), {} runs at a time. \
-         Machine: {}. Wall time of this invocation: {:.0} s.\n",
+         episodes per checkpoint (the same seeds for every checkpoint). {} Machine: {}. Wall \
+         time of this invocation: {:.0} s.\n",
         cfg.preset.name(),
         cfg.episodes,
         checkpoints,
         cfg.seeds,
         cfg.eval_episodes,
-        cfg.jobs,
+        trained_line(outcome),
         machine(),
         outcome.wall_seconds
     );
@@ -332,9 +351,8 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
          is over) is the rate of the invocation that finished the run; seconds per 1000 episodes is \
          that rate times the run's steps per episode. Wall time counts completed invocations only \
          (a run that was interrupted and resumed lost the part after its last resume state). Runs \
-         share the machine's cores ({} at a time, plus whatever else ran), so these are upper bounds. \
-         MATLAB's figures are from its example (4 workers).\n",
-        cfg.jobs
+         shared the machine's cores with each other and whatever else ran, so these are upper \
+         bounds. MATLAB's figures are from its example (4 workers).\n"
     );
 
     // Checkpoint tables.
