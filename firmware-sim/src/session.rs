@@ -287,6 +287,9 @@ fn validate(plant: &dyn Plant, options: &HilOptions) -> Result<(), HilError> {
     if options.episodes == 0 {
         return option("episodes", "must be at least 1".into());
     }
+    if options.max_steps == Some(0) {
+        return option("max_steps", "must be at least 1".into());
+    }
     if !(options.deadline > 0.0 && options.deadline <= 1.0) {
         return option("deadline", format!("{} is not in (0, 1]", options.deadline));
     }
@@ -544,6 +547,12 @@ pub fn run_direct<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize>(
                 plant.obs_dim(),
                 plant.act_dim()
             ),
+        });
+    }
+    if max_steps == Some(0) {
+        return Err(HilError::Option {
+            name: "max_steps",
+            reason: "must be at least 1".into(),
         });
     }
     let max_steps = max_steps.unwrap_or(plant.max_steps());

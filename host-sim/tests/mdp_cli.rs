@@ -438,7 +438,7 @@ fn bad_options_of_the_policy_commands_are_one_clear_error() {
                 "--out",
                 &out,
             ],
-            "--headroom must be a number of at least 1",
+            "headroom must be a number of at least 1",
         );
     }
     assert!(!dir.path().join("q.rlfp").exists(), "nothing written");
@@ -454,7 +454,7 @@ fn bad_options_of_the_policy_commands_are_one_clear_error() {
             "--steps",
             "0",
         ],
-        "--steps must be at least 1",
+        "max_steps: must be at least 1",
     );
     // The I/O error is said once, not once per level of the error chain.
     let missing = dir.path().join("no-such-run").display().to_string();

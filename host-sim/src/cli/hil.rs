@@ -139,9 +139,6 @@ impl Deployment {
 /// Runs the policy file at `path` on the host and on the board `args` selects (the simulated
 /// MCU, or the firmware under QEMU with `--qemu`), closing the loop around `args.plant`.
 pub(crate) fn deploy(args: &HilArgs, path: &std::path::Path) -> anyhow::Result<Deployment> {
-    if args.steps == Some(0) {
-        bail!("--steps must be at least 1");
-    }
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let policy = rlfc_core::policy::Policy::decode(&bytes)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

@@ -87,8 +87,8 @@ pub struct QuantizeArgs {
     /// Round weights with error feedback (GPTQ) on the calibration set instead of to nearest.
     #[arg(long)]
     pub error_feedback: bool,
-    /// Quantize the network as trained, without first equalizing the ranges of input features
-    /// and hidden channels (the f32 function is the same either way).
+    /// Quantize the network as trained, without first equalizing the ranges of the input
+    /// features (the f32 function is the same either way).
     #[arg(long)]
     pub no_equalize: bool,
     /// Where to write the fixed-point policy file.
@@ -333,12 +333,6 @@ fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
 }
 
 fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
-    if !(args.headroom.is_finite() && args.headroom >= 1.0) {
-        bail!(
-            "--headroom must be a number of at least 1, got {}",
-            args.headroom
-        );
-    }
     let bytes =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let policy =

@@ -57,6 +57,9 @@ pub enum PolicyBuildError {
     /// Quantization needs at least one calibration observation.
     #[error("no calibration observations")]
     NoCalibration,
+    /// The activation headroom is not a number of at least 1.
+    #[error("headroom must be a number of at least 1, got {0}")]
+    Headroom(f32),
     /// A quantized bias does not fit the format (a layer's scales are extreme).
     #[error("layer {layer} channel {channel}: quantized bias {value} exceeds the format's range")]
     BiasOverflow {

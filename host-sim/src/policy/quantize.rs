@@ -304,6 +304,9 @@ pub fn quantize(
     if calibration.is_empty() {
         return Err(PolicyBuildError::NoCalibration);
     }
+    if !(options.headroom.is_finite() && options.headroom >= 1.0) {
+        return Err(PolicyBuildError::Headroom(options.headroom));
+    }
     let f32_bytes = encode_f32(desc)?;
     let f32_policy = Policy::decode(&f32_bytes)?;
     let equalized;
@@ -346,11 +349,6 @@ fn q16_params(
 ) -> Result<(Vec<u8>, Vec<LayerScales>), PolicyBuildError> {
     let ranges = &calib.ranges;
     let [input_offset, input_scale, action_scale, action_offset] = desc.affine()?;
-    let headroom = if headroom.is_finite() && headroom >= 1.0 {
-        headroom
-    } else {
-        1.0
-    };
     let symmetric = |(min, max): (f32, f32), codes: f32| {
         (headroom * min.abs().max(max.abs()) / codes).max(1e-12)
     };
