@@ -17,26 +17,12 @@ fn policy_file(algorithm: &str) -> PathBuf {
         .join(format!("biped-{algorithm}-best-f32.rlfp"))
 }
 
-/// Observations the f32 policy sees, episode after episode from `first_seed`, until at least
-/// `rows` are recorded.
+/// Observations the f32 policy sees on the biped, episodes from `first_seed` on.
 fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> Vec<f32> {
     let mut env = make(EnvKind::Biped).unwrap();
-    let spec = env.spec().clone();
-    let (mut obs, mut action) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.act_dim()]);
-    let mut out = Vec::new();
-    let mut seed = first_seed;
-    while out.len() < rows * spec.obs_dim() {
-        env.reset(seed, &mut obs).unwrap();
-        for _ in 0..spec.max_steps {
-            out.extend_from_slice(&obs);
-            policy.forward(&obs, &mut action).unwrap();
-            if env.step(&action, &mut obs).unwrap().done() {
-                break;
-            }
-        }
-        seed += 1;
-    }
-    out
+    policy
+        .record_observations(env.as_mut(), first_seed, rows)
+        .unwrap()
 }
 
 #[test]

@@ -72,6 +72,33 @@ impl LoadedPolicy {
         Ok(())
     }
 
+    /// The observations this policy sees when it drives `env`, episode after episode from
+    /// seed `first_seed` (each to its end or the plant's step limit), until at least `rows` are
+    /// recorded; row-major. Calibration and held-out sets for quantization.
+    pub fn record_observations(
+        &self,
+        env: &mut dyn crate::env::Env,
+        first_seed: u64,
+        rows: usize,
+    ) -> anyhow::Result<Vec<f32>> {
+        let spec = env.spec().clone();
+        let (mut obs, mut action) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.act_dim()]);
+        let mut out = Vec::new();
+        let mut seed = first_seed;
+        while out.len() < rows * spec.obs_dim() {
+            env.reset(seed, &mut obs)?;
+            for _ in 0..spec.max_steps {
+                out.extend_from_slice(&obs);
+                self.forward(&obs, &mut action)?;
+                if env.step(&action, &mut obs)?.done() {
+                    break;
+                }
+            }
+            seed += 1;
+        }
+        Ok(out)
+    }
+
     /// Actions for many observations (`obs` row-major, `observations()` per row), returned
     /// row-major, `actions()` per row.
     pub fn forward_batch(&self, obs: &[f32]) -> Result<Vec<f32>, PolicyBuildError> {
