@@ -11,6 +11,7 @@ pub struct PolicyController<const OBS: usize, const ACT: usize> {
     f32: Vec<f32>,
     i8: Vec<i8>,
     i16: Vec<i16>,
+    i32: Vec<i32>,
 }
 
 /// The policy file could not drive the loop.
@@ -53,6 +54,7 @@ impl<const OBS: usize, const ACT: usize> PolicyController<OBS, ACT> {
             f32: vec![0.0; need.f32],
             i8: vec![0; need.i8],
             i16: vec![0; need.i16],
+            i32: vec![0; need.i32],
             policy,
         })
     }
@@ -74,6 +76,7 @@ impl<const OBS: usize, const ACT: usize> Controller<OBS, ACT> for PolicyControll
             f32: &mut self.f32,
             i8: &mut self.i8,
             i16: &mut self.i16,
+            i32: &mut self.i32,
         };
         // The sizes and buffers were checked in `new`: this cannot fail. Should it, the
         // action is NaN and the control loop answers with its safe action.

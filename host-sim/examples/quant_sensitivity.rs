@@ -88,6 +88,23 @@ fn forward(desc: &ActorDesc, affine: &[Vec<f32>; 4], obs: &[f32], r: &Rounding) 
     tensors
 }
 
+/// `desc` with every weight row rounded to `bits`-bit symmetric codes (scale `max |row| /
+/// (2^(bits-1) - 1)`).
+fn round_weights(desc: &ActorDesc, bits: u32) -> ActorDesc {
+    let max_code = ((1i32 << (bits - 1)) - 1) as f32;
+    let mut out = desc.clone();
+    for layer in &mut out.layers {
+        let inputs = layer.inputs;
+        for row in layer.weights.chunks_exact_mut(inputs) {
+            let s = row.iter().fold(0.0f32, |m, w| m.max(w.abs())) / max_code;
+            if s > 0.0 {
+                row.iter_mut().for_each(|w| *w = (*w / s).round() * s);
+            }
+        }
+    }
+    out
+}
+
 fn main() -> anyhow::Result<()> {
     for algorithm in ["td3", "ddpg"] {
         let reference = load(&policy_file(algorithm))?;
@@ -154,6 +171,29 @@ fn main() -> anyhow::Result<()> {
             "observation, per feature",
             100.0 * e
         );
+        // The weights alone (activations in f32): every layer's rows rounded symmetrically per
+        // output channel to `bits`-bit codes.
+        for bits in [16u32, 12, 10, 8] {
+            let rounded = round_weights(&desc, bits);
+            let e = validation
+                .chunks_exact(n_obs)
+                .zip(&exact)
+                .map(|(o, a)| {
+                    let b = forward(&rounded, &affine, o, &Rounding::None)
+                        .pop()
+                        .unwrap_or_default();
+                    a.iter()
+                        .zip(&b)
+                        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
+                })
+                .fold(0.0f32, f32::max)
+                / 2.0;
+            println!(
+                "  {:<28} {bits:>2} bits per channel: {:.3} %",
+                "weights (all layers)",
+                100.0 * e
+            );
+        }
     }
     Ok(())
 }

@@ -41,13 +41,19 @@ fn files() -> Vec<(NumberFormat, Vec<u8>)> {
 fn decode_and_run(bytes: &[u8]) -> Result<Vec<f32>, PolicyError> {
     let policy = Policy::decode(bytes)?;
     let need = policy.scratch_len();
-    let (mut f, mut q, mut w) = (vec![0.0; need.f32], vec![0; need.i8], vec![0; need.i16]);
+    let (mut f, mut q, mut w, mut d) = (
+        vec![0.0; need.f32],
+        vec![0; need.i8],
+        vec![0; need.i16],
+        vec![0; need.i32],
+    );
     let obs = vec![0.3; policy.observations()];
     let mut action = vec![0.0; policy.actions()];
     let scratch = Scratch {
         f32: &mut f,
         i8: &mut q,
         i16: &mut w,
+        i32: &mut d,
     };
     policy.forward_dyn(&obs, &mut action, scratch)?;
     Ok(action)

@@ -1,7 +1,8 @@
 //! Fixed point on the walking biped actors that `rlfc task13` trained and exported
-//! (docs/results/task13/policies): int16 calibrated on 4,000 observations of episodes the f32
+//! (docs/results/task13/policies): calibrated on 4,000 observations of episodes the f32
 //! policy walks, then measured on at least 10,000 held-out observations of other episodes. The
-//! bound is a max absolute error of 1 % of the action range (met by TD3, not by DDPG: below).
+//! bound is a max absolute error of 1 % of the action range: int32 (16-bit weights) meets it
+//! on both actors; int16 on TD3, not on DDPG (below).
 
 use std::path::PathBuf;
 
@@ -26,7 +27,7 @@ fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> Vec<f32> {
 }
 
 #[test]
-fn int16_stays_within_1_percent_on_the_trained_biped_actors() {
+fn fixed_point_stays_within_1_percent_on_the_trained_biped_actors() {
     for algorithm in ["td3", "ddpg"] {
         let reference = load(&policy_file(algorithm)).unwrap();
         let desc = ActorDesc::from_policy(&reference.policy().unwrap()).unwrap();
@@ -36,6 +37,7 @@ fn int16_stays_within_1_percent_on_the_trained_biped_actors() {
         for (format, equalize, error_feedback) in [
             (NumberFormat::Int16, false, false),
             (NumberFormat::Int16, true, false),
+            (NumberFormat::Int32 { weight_bits: 16 }, true, false),
             (NumberFormat::Int16x8, true, false),
             (NumberFormat::Int16x8, true, true),
         ] {
@@ -66,6 +68,10 @@ fn int16_stays_within_1_percent_on_the_trained_biped_actors() {
                 // only guards against regressions. docs/policy-format.md, section 7.
                 let bound = if algorithm == "td3" { 0.01 } else { 0.02 };
                 assert!(e.max_fraction_of_range <= bound, "{algorithm}: {e:?}");
+            }
+            if format == (NumberFormat::Int32 { weight_bits: 16 }) {
+                // int32 activations leave only the 16-bit weights' rounding.
+                assert!(e.max_fraction_of_range <= 0.01, "{algorithm}: {e:?}");
             }
         }
     }

@@ -38,7 +38,12 @@ fuzz_target!(|input: &[u8]| {
     if need.f32 > SCRATCH || need.i8 > SCRATCH || need.i16 > SCRATCH {
         return;
     }
-    let (mut f, mut q, mut w) = ([0.0f32; SCRATCH], [0i8; SCRATCH], [0i16; SCRATCH]);
+    let (mut f, mut q, mut w, mut d) = (
+        [0.0f32; SCRATCH],
+        [0i8; SCRATCH],
+        [0i16; SCRATCH],
+        [0i32; SCRATCH],
+    );
     let obs = [0.5f32; SCRATCH];
     let mut action = [0.0f32; SCRATCH];
     let (n_obs, n_act) = (policy.observations(), policy.actions());
@@ -49,6 +54,7 @@ fuzz_target!(|input: &[u8]| {
             f32: &mut f,
             i8: &mut q,
             i16: &mut w,
+            i32: &mut d,
         },
     );
     if let Ok(actor) = Actor1::<2, 2, 1>::new(&policy) {

@@ -4,13 +4,14 @@
 //! RAM: the actor itself holds only slices into the file; [`Actor2::forward`] keeps the
 //! normalized observation and one buffer per hidden layer on the stack (f32: `4 * (OBS + H1 +
 //! H2)` bytes; int8: `4 * OBS + OBS + H1 + H2` bytes; int16x8 and int16: `4 * OBS + 2 * (OBS +
-//! H1 + H2)` bytes).
+//! H1 + H2)` bytes; int32: `4 * OBS + 4 * (OBS + H1 + H2)` bytes).
 
 use super::dense::{ActionScaling, DenseF32, Normalization};
 use super::error::{Dim, PolicyError};
 use super::format::{NumberFormat, Policy};
 use super::quant::DenseQ8;
 use super::quant16::DenseQ16;
+use super::quant32::DenseQ32;
 
 /// The kernels of one policy, resolved once at construction.
 #[derive(Clone, Copy, Debug)]
@@ -18,6 +19,7 @@ enum Layers<'a, const N: usize> {
     F32([DenseF32<'a>; N]),
     Int8([DenseQ8<'a>; N]),
     Q16([DenseQ16<'a>; N]),
+    Q32([DenseQ32<'a>; N]),
 }
 
 /// What every actor holds: normalization, layers, action scaling.
@@ -55,6 +57,9 @@ impl<'a, const N: usize> Net<'a, N> {
             NumberFormat::Int8 => Layers::Int8(try_array(|i| policy.dense_q8(i)).ok_or(missing)?),
             NumberFormat::Int16x8 | NumberFormat::Int16 => {
                 Layers::Q16(try_array(|i| policy.dense_q16(i)).ok_or(missing)?)
+            }
+            NumberFormat::Int32 { .. } => {
+                Layers::Q32(try_array(|i| policy.dense_q32(i)).ok_or(missing)?)
             }
         };
         Ok(Self {
@@ -136,6 +141,13 @@ impl<'a, const OBS: usize, const H1: usize, const ACT: usize> Actor1<'a, OBS, H1
                 l1.forward(&q, &mut h1);
                 out.forward_output(&h1, action);
             }
+            Layers::Q32([l1, out]) => {
+                let mut q = [0i32; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i32; H1];
+                l1.forward(&q, &mut h1);
+                out.forward_output(&h1, action);
+            }
         }
         self.net.scaling.apply(action);
     }
@@ -187,6 +199,15 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
                 let mut h1 = [0i16; H1];
                 l1.forward(&q, &mut h1);
                 let mut h2 = [0i16; H2];
+                l2.forward(&h1, &mut h2);
+                out.forward_output(&h2, action);
+            }
+            Layers::Q32([l1, l2, out]) => {
+                let mut q = [0i32; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i32; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i32; H2];
                 l2.forward(&h1, &mut h2);
                 out.forward_output(&h2, action);
             }
@@ -256,6 +277,17 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const H3: usize, co
                 l3.forward(&h2, &mut h3);
                 out.forward_output(&h3, action);
             }
+            Layers::Q32([l1, l2, l3, out]) => {
+                let mut q = [0i32; OBS];
+                l1.quantize_input(&x, &mut q);
+                let mut h1 = [0i32; H1];
+                l1.forward(&q, &mut h1);
+                let mut h2 = [0i32; H2];
+                l2.forward(&h1, &mut h2);
+                let mut h3 = [0i32; H3];
+                l3.forward(&h2, &mut h3);
+                out.forward_output(&h3, action);
+            }
         }
         self.net.scaling.apply(action);
     }
@@ -272,6 +304,8 @@ pub struct Scratch<'s> {
     /// i16 elements (int16x8 and int16 formats): the quantized observation and two layer
     /// buffers.
     pub i16: &'s mut [i16],
+    /// i32 elements (int32 formats): the quantized observation and two layer buffers.
+    pub i32: &'s mut [i32],
 }
 
 /// Scratch lengths, in elements, for [`Policy::forward_dyn`].
@@ -283,6 +317,8 @@ pub struct ScratchLen {
     pub i8: usize,
     /// i16 elements.
     pub i16: usize,
+    /// i32 elements.
+    pub i32: usize,
 }
 
 /// Runs the hidden layers and the output layer of a fixed-point policy over runtime-sized
@@ -330,16 +366,25 @@ impl Policy<'_> {
                 f32: n,
                 i8: 0,
                 i16: 0,
+                i32: 0,
             },
             NumberFormat::Int8 => ScratchLen {
                 f32: obs,
                 i8: n,
                 i16: 0,
+                i32: 0,
             },
             NumberFormat::Int16x8 | NumberFormat::Int16 => ScratchLen {
                 f32: obs,
                 i8: 0,
                 i16: n,
+                i32: 0,
+            },
+            NumberFormat::Int32 { .. } => ScratchLen {
+                f32: obs,
+                i8: 0,
+                i16: 0,
+                i32: n,
             },
         }
     }
@@ -399,6 +444,10 @@ impl Policy<'_> {
             NumberFormat::Int16x8 | NumberFormat::Int16 => {
                 let too_short = short(need.i16, scratch.i16.len());
                 run_fixed!(self, dense_q16, x, action, scratch.i16, too_short);
+            }
+            NumberFormat::Int32 { .. } => {
+                let too_short = short(need.i32, scratch.i32.len());
+                run_fixed!(self, dense_q32, x, action, scratch.i32, too_short);
             }
         }
         self.action_scaling().apply(action);
@@ -482,6 +531,109 @@ mod tests {
         let mut out = [0u8; 256];
         let n = encode(&header, &p, &mut out).unwrap();
         out[..n].to_vec()
+    }
+
+    /// The tiny net in int32 with 10-bit weights: inputs and hidden outputs at scale 2^-20,
+    /// weights 1 as code 256 (s_w = 1/256).
+    pub(crate) fn tiny_int32_file() -> Vec<u8> {
+        let format = NumberFormat::Int32 { weight_bits: 10 };
+        let header = Header::new(format, &tiny_layers(), Metadata::EMPTY).unwrap();
+        let mut p = Vec::new();
+        let f32s = |p: &mut Vec<u8>, v: &[f32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let i32s = |p: &mut Vec<u8>, v: &[i32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let i64s = |p: &mut Vec<u8>, v: &[i64]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        f32s(&mut p, &[0.0, 0.0, 1.0, 1.0]);
+        let q0 = LayerQuant {
+            input_scale: 1.0 / 1_048_576.0,
+            input_zero_point: 0,
+            output_scale: 1.0 / 1_048_576.0,
+            output_zero_point: 0,
+        };
+        p.extend(q0.to_le_bytes());
+        crate::policy::quant32::pack_codes([256, 0, 0, 256], 10, &mut p); // W0 = I
+        i64s(&mut p, &[0, 0]); // bias
+        i32s(&mut p, &[1 << 30, 1 << 30]); // s_in s_w / s_out = 2^-8
+        i32s(&mut p, &[-7, -7]);
+        let q1 = LayerQuant {
+            output_scale: 1.0 / 32768.0,
+            ..q0
+        };
+        p.extend(q1.to_le_bytes());
+        crate::policy::quant32::pack_codes([256, -256], 10, &mut p); // W1 = [1, -1]
+        i64s(&mut p, &[0]);
+        i32s(&mut p, &[1 << 30]); // s_in s_w / 2^-12 = 2^-16
+        i32s(&mut p, &[-15]);
+        f32s(&mut p, &[1.0, 0.0]);
+        let mut out = [0u8; 256];
+        let n = encode(&header, &p, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    #[test]
+    fn int32_actor_computes_the_tiny_net_in_fixed_point() {
+        let file = tiny_int32_file();
+        let policy = Policy::decode(&file).unwrap();
+        assert_eq!(policy.dense_q32(0).unwrap().weight(1, 1), Some(256));
+        assert_eq!(policy.dense_q32(1).unwrap().weight(0, 1), Some(-256));
+        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+        let mut action = [0.0];
+        actor.forward(&[0.5, 0.25], &mut action);
+        // q = [2^19, 2^18]; h = [2^19, 2^18] (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
+        assert_eq!(action[0], 8025.0 / 32768.0);
+        actor.forward(&[0.25, 0.5], &mut action);
+        assert_eq!(action[0], -8025.0 / 32768.0);
+        actor.forward(&[-0.5, -0.25], &mut action);
+        assert_eq!(action[0], 0.0);
+    }
+
+    #[test]
+    fn int32_faults_are_rejected() {
+        let good = tiny_int32_file();
+        let policy = Policy::decode(&good).unwrap();
+        let header_len = policy.header_len();
+        // Layer 1's block: after normalization (16) and layer 0 (16 + 5 + 32).
+        let layer1 = header_len + 16 + 16 + 5 + 32;
+        let cases: [(usize, &[u8], QuantFault); 3] = [
+            (
+                layer1 + 16 + 3,
+                &((1i64 << 58) + 1).to_le_bytes(),
+                QuantFault::Bias { channel: 0 },
+            ),
+            (
+                layer1 + 16 + 3 + 12,
+                &31i32.to_le_bytes(),
+                QuantFault::Shift { channel: 0 },
+            ),
+            (
+                layer1 + 16 + 3 + 12,
+                &(-63i32).to_le_bytes(),
+                QuantFault::Shift { channel: 0 },
+            ),
+        ];
+        for (at, value, fault) in cases {
+            let mut bad = good.clone();
+            bad[at..at + value.len()].copy_from_slice(value);
+            let body = bad.len() - 4;
+            let crc = crate::policy::crc32(&bad[..body]);
+            bad[body..].copy_from_slice(&crc.to_le_bytes());
+            assert_eq!(
+                Policy::decode(&bad).unwrap_err(),
+                PolicyError::Quantization { layer: 1, fault },
+                "{fault:?}"
+            );
+        }
+        // Weight bits outside [2, 16]: the format byte follows the tag.
+        for bits in [0u8, 1, 17, 255] {
+            let mut bad = good.clone();
+            bad[6] = bits;
+            assert_eq!(
+                Policy::decode_unverified(&bad).unwrap_err(),
+                PolicyError::MalformedHeader {
+                    field: crate::policy::HeaderField::NumberFormat
+                },
+                "{bits} bits"
+            );
+        }
     }
 
     #[test]
@@ -582,14 +734,20 @@ mod tests {
 
     #[test]
     fn runtime_forward_gives_the_same_bits_as_the_typed_actor() {
-        for file in [tiny_file(), tiny_int8_file(), tiny_int16x8_file()] {
+        for file in [
+            tiny_file(),
+            tiny_int8_file(),
+            tiny_int16x8_file(),
+            tiny_int32_file(),
+        ] {
             let policy = Policy::decode(&file).unwrap();
             let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
             let need = policy.scratch_len();
-            let (mut f, mut q, mut w) = (
+            let (mut f, mut q, mut w, mut d) = (
                 std::vec![0.0; need.f32],
                 std::vec![0i8; need.i8],
                 std::vec![0i16; need.i16],
+                std::vec![0i32; need.i32],
             );
             macro_rules! scratch {
                 () => {
@@ -597,6 +755,7 @@ mod tests {
                         f32: &mut f,
                         i8: &mut q,
                         i16: &mut w,
+                        i32: &mut d,
                     }
                 };
             }
@@ -620,7 +779,8 @@ mod tests {
                     Scratch {
                         f32: &mut [],
                         i8: &mut [],
-                        i16: &mut []
+                        i16: &mut [],
+                        i32: &mut []
                     }
                 ),
                 Err(PolicyError::BufferLength { .. })

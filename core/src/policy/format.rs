@@ -16,6 +16,10 @@ use super::error::{HeaderField, NameList, PolicyError, QuantFault, Section};
 use super::le::first_non_finite;
 use super::quant::{DenseQ8, LayerQuant, MAX_BIAS, TANH_HIDDEN_OUTPUT_SCALE, TANH_OUTPUT_SCALE};
 use super::quant16::{DenseQ16, MAX_BIAS_S64, MAX_SHIFT_S64, WeightWidth};
+use super::quant32::{
+    DenseQ32, MAX_BIAS_Q32, MAX_SHIFT_Q32, MAX_WEIGHT_BITS, MIN_SHIFT_Q32, MIN_WEIGHT_BITS,
+    packed_bytes,
+};
 
 /// The first four bytes of every policy file.
 pub const MAGIC: [u8; 4] = *b"RLFP";
@@ -36,7 +40,7 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 }
 
 /// How the parameters are stored. Wire tag: 0 = `F32`, 1 = `Int8`, 2 = `Int16x8`,
-/// 3 = `Int16`.
+/// 3 = `Int16`, 4 = `Int32` (followed by its `weight_bits`, one byte).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NumberFormat {
     /// IEEE-754 single precision, little-endian.
@@ -49,6 +53,12 @@ pub enum NumberFormat {
     Int16x8,
     /// int16 weights and activations, i64 biases, per-channel Q31 multiplier and shift.
     Int16,
+    /// int32 activations, `weight_bits`-bit packed weights (2 to 16), i64 biases, per-channel
+    /// Q31 multiplier and shift ([`quant32`](super::quant32)).
+    Int32 {
+        /// Bits per weight code, the same in every layer.
+        weight_bits: u8,
+    },
 }
 
 impl NumberFormat {
@@ -57,7 +67,26 @@ impl NumberFormat {
         match self {
             Self::Int16x8 => Some(WeightWidth::I8),
             Self::Int16 => Some(WeightWidth::I16),
-            Self::F32 | Self::Int8 => None,
+            Self::F32 | Self::Int8 | Self::Int32 { .. } => None,
+        }
+    }
+
+    /// The weight bits of an `Int32` format (`None` for the others).
+    pub const fn q32_weight_bits(self) -> Option<u8> {
+        match self {
+            Self::Int32 { weight_bits } => Some(weight_bits),
+            _ => None,
+        }
+    }
+
+    /// Whether a reader of this version supports the format (`Int32`'s weight bits in
+    /// `[2, 16]`).
+    pub const fn is_supported(self) -> bool {
+        match self {
+            Self::Int32 { weight_bits } => {
+                weight_bits >= MIN_WEIGHT_BITS && weight_bits <= MAX_WEIGHT_BITS
+            }
+            _ => true,
         }
     }
 }
@@ -69,6 +98,7 @@ impl core::fmt::Display for NumberFormat {
             Self::Int8 => "int8",
             Self::Int16x8 => "int16x8",
             Self::Int16 => "int16",
+            Self::Int32 { weight_bits } => return write!(f, "int32w{weight_bits}"),
         })
     }
 }
@@ -122,6 +152,7 @@ impl LayerDesc {
     /// (i32 bias, multiplier, shift).
     /// int16x8 / int16: 16 `+ w * outputs * inputs` (`w` = 1 or 2 bytes per weight)
     /// `+ 16 * outputs` (i64 bias, i32 multiplier, i32 shift).
+    /// int32 with `b`-bit weights: 16 `+ ceil(b * outputs * inputs / 8) + 16 * outputs`.
     pub const fn param_bytes(&self, format: NumberFormat) -> u64 {
         let (i, o) = (self.inputs as u64, self.outputs as u64);
         let record = LayerQuant::BYTES as u64;
@@ -130,6 +161,9 @@ impl LayerDesc {
             NumberFormat::Int8 => record + o * i + 12 * o,
             NumberFormat::Int16x8 => record + o * i + 16 * o,
             NumberFormat::Int16 => record + 2 * o * i + 16 * o,
+            NumberFormat::Int32 { weight_bits } => {
+                record + packed_bytes(o * i, weight_bits) + 16 * o
+            }
         }
     }
 }
@@ -254,6 +288,11 @@ impl<'a> Header<'a> {
     }
 
     fn check_layers(&self) -> Result<(), PolicyError> {
+        if !self.format.is_supported() {
+            return Err(PolicyError::MalformedHeader {
+                field: HeaderField::NumberFormat,
+            });
+        }
         let found = self.layers.len() as u32;
         if self.layers.is_empty() {
             return Err(PolicyError::LayerCount { found });
@@ -323,7 +362,7 @@ impl<'a> Header<'a> {
         let m = &self.metadata;
         let strings = [m.name, m.algorithm, m.observation_names, m.action_names];
         4 + 3
-            + 1
+            + 2
             + 1
             + 11 * self.layers.len()
             + 5
@@ -543,6 +582,27 @@ impl<'a> Policy<'a> {
         ))
     }
 
+    /// Layer `index` of an int32-activation policy (`None` for other formats or past the last
+    /// layer).
+    pub fn dense_q32(&self, index: usize) -> Option<DenseQ32<'a>> {
+        let bits = self.format().q32_weight_bits()?;
+        let (desc, block) = self.layer_block(index)?;
+        let (quant, rest) = block.split_at_checked(LayerQuant::BYTES)?;
+        let n_weights = packed_bytes(u64::from(desc.inputs * desc.outputs), bits) as usize;
+        let (weights, rest) = rest.split_at_checked(n_weights)?;
+        let (bias, rest) = rest.split_at_checked(8 * desc.outputs as usize)?;
+        let (multiplier, shift) = rest.split_at_checked(4 * desc.outputs as usize)?;
+        Some(DenseQ32::new(
+            desc,
+            LayerQuant::from_le_bytes(quant)?,
+            bits,
+            weights,
+            bias,
+            multiplier,
+            shift,
+        ))
+    }
+
     /// Checks every parameter value (see [`Policy::decode`]).
     fn check_params(&self) -> Result<(), PolicyError> {
         let n_obs = 4 * self.observations();
@@ -589,6 +649,20 @@ impl<'a> Policy<'a> {
                         found: self.layers().len() as u32,
                     })?;
                     check_quant16(&dense, previous_output)
+                        .map_err(|fault| PolicyError::Quantization { layer, fault })?;
+                    let q = dense.quant();
+                    previous_output = Some((q.output_scale, q.output_zero_point));
+                }
+                NumberFormat::Int32 { .. } => {
+                    let dense = self.dense_q32(index).ok_or(PolicyError::LayerCount {
+                        found: self.layers().len() as u32,
+                    })?;
+                    let bounds = ChannelBounds {
+                        bias: MAX_BIAS_Q32,
+                        shift: MIN_SHIFT_Q32..=MAX_SHIFT_Q32,
+                    };
+                    check_symmetric(dense.quant(), dense.desc(), previous_output)
+                        .and_then(|()| bounds.check(dense.channels()))
                         .map_err(|fault| PolicyError::Quantization { layer, fault })?;
                     let q = dense.quant();
                     previous_output = Some((q.output_scale, q.output_zero_point));
@@ -668,7 +742,21 @@ fn check_quant16(
     layer: &DenseQ16<'_>,
     previous_output: Option<(f32, i32)>,
 ) -> Result<(), QuantFault> {
-    let q = layer.quant();
+    check_symmetric(layer.quant(), layer.desc(), previous_output)?;
+    ChannelBounds {
+        bias: MAX_BIAS_S64,
+        shift: -31..=MAX_SHIFT_S64,
+    }
+    .check(layer.channels())
+}
+
+/// The record of a layer with symmetric activations (int16 and int32): positive finite
+/// scales, zero points 0, chained to the previous layer, tanh output Q0.15.
+fn check_symmetric(
+    q: LayerQuant,
+    desc: LayerDesc,
+    previous_output: Option<(f32, i32)>,
+) -> Result<(), QuantFault> {
     if !positive_finite(q.input_scale) || !positive_finite(q.output_scale) {
         return Err(QuantFault::Scale);
     }
@@ -680,22 +768,35 @@ fn check_quant16(
     if !chained {
         return Err(QuantFault::Chain);
     }
-    if layer.desc().activation == Activation::Tanh && q.output_scale != TANH_OUTPUT_SCALE {
+    if desc.activation == Activation::Tanh && q.output_scale != TANH_OUTPUT_SCALE {
         return Err(QuantFault::TanhScale);
     }
-    for (channel, (bias, multiplier, shift)) in layer.channels().enumerate() {
-        let channel = channel as u32;
-        if !(-MAX_BIAS_S64..=MAX_BIAS_S64).contains(&bias) {
-            return Err(QuantFault::Bias { channel });
-        }
-        if multiplier < 0 {
-            return Err(QuantFault::Multiplier { channel });
-        }
-        if !(-31..=MAX_SHIFT_S64).contains(&shift) {
-            return Err(QuantFault::Shift { channel });
-        }
-    }
     Ok(())
+}
+
+/// Per-channel limits of an i64-accumulator format: `|bias| <= bias`, `multiplier >= 0`,
+/// `shift` in `shift`.
+struct ChannelBounds {
+    bias: i64,
+    shift: core::ops::RangeInclusive<i32>,
+}
+
+impl ChannelBounds {
+    fn check(&self, channels: impl Iterator<Item = (i64, i32, i32)>) -> Result<(), QuantFault> {
+        for (channel, (bias, multiplier, shift)) in channels.enumerate() {
+            let channel = channel as u32;
+            if !(-self.bias..=self.bias).contains(&bias) {
+                return Err(QuantFault::Bias { channel });
+            }
+            if multiplier < 0 {
+                return Err(QuantFault::Multiplier { channel });
+            }
+            if !self.shift.contains(&shift) {
+                return Err(QuantFault::Shift { channel });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// postcard's `take_from_bytes`, with its errors mapped: an early end is

@@ -12,6 +12,8 @@
 //! - [`quant`]: int8 kernels with CMSIS-NN's requantization and a table tanh.
 //! - [`quant16`]: int16-activation kernels (int8 or int16 weights, CMSIS-NN's s16
 //!   conventions); int16 weights are the fixed-point format that meets the 1 % bound.
+//! - [`quant32`]: int32-activation kernels with 2- to 16-bit packed weights: the format for
+//!   steep trained actors and for large actors in small flash.
 //! - [`actor`]: [`Actor1`], [`Actor2`], [`Actor3`] (1 to 3 hidden layers), and the
 //!   runtime-sized [`Policy::forward_dyn`].
 //! - [`error`]: the error type, [`PolicyError`].
@@ -23,6 +25,7 @@ pub mod format;
 mod le;
 pub mod quant;
 pub mod quant16;
+pub mod quant32;
 
 pub use actor::{Actor1, Actor2, Actor3, Scratch, ScratchLen};
 pub use dense::{ActionScaling, DenseF32, Normalization};
@@ -33,3 +36,4 @@ pub use format::{
 };
 pub use quant::{DenseQ8, LayerQuant};
 pub use quant16::{DenseQ16, WeightWidth};
+pub use quant32::DenseQ32;

@@ -77,11 +77,17 @@ pub struct QuantizeArgs {
     /// unless given).
     #[arg(long, value_name = "OBS.csv")]
     pub validate: Option<PathBuf>,
-    /// Fixed-point format: int16 (int16 weights and activations), int16x8 (int8 weights,
-    /// int16 activations: half the flash, about twice the 1 % error bound), or int8.
+    /// Fixed-point format: int16 (int16 weights and activations), int32 (int32 activations,
+    /// --weight-bits packed weights: for steep trained actors, or with fewer weight bits for
+    /// small flash), int16x8 (int8 weights, int16 activations: half the flash, about twice
+    /// the 1 % error bound), or int8.
     #[arg(long, value_enum, default_value_t = FixedFormat::Int16)]
     pub format: FixedFormat,
-    /// int16x8 / int16: activation ranges are this times the calibration maximum.
+    /// int32 only: bits per weight code, 2 to 16 (MATLAB's 29-400-300-6 actor fits 200 KB of
+    /// flash with 10).
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u8).range(2..=16))]
+    pub weight_bits: u8,
+    /// int16x8 / int16 / int32: activation ranges are this times the calibration maximum.
     #[arg(long, default_value_t = 2.0)]
     pub headroom: f32,
     /// Round weights with error feedback (GPTQ) on the calibration set instead of to nearest.
@@ -108,14 +114,18 @@ pub enum FixedFormat {
     Int16,
     /// int8 weights and activations (CMSIS-NN s8): smallest, least accurate.
     Int8,
+    /// int32 activations, packed weights of --weight-bits bits.
+    Int32,
 }
 
-impl From<FixedFormat> for NumberFormat {
-    fn from(f: FixedFormat) -> Self {
-        match f {
-            FixedFormat::Int16x8 => NumberFormat::Int16x8,
-            FixedFormat::Int16 => NumberFormat::Int16,
-            FixedFormat::Int8 => NumberFormat::Int8,
+impl FixedFormat {
+    /// The file's number format (`weight_bits` matters only for int32).
+    fn number_format(self, weight_bits: u8) -> NumberFormat {
+        match self {
+            Self::Int16x8 => NumberFormat::Int16x8,
+            Self::Int16 => NumberFormat::Int16,
+            Self::Int8 => NumberFormat::Int8,
+            Self::Int32 => NumberFormat::Int32 { weight_bits },
         }
     }
 }
@@ -357,7 +367,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         (None, None) => None,
     };
     let options = QuantizeOptions {
-        format: args.format.into(),
+        format: args.format.number_format(args.weight_bits),
         headroom: args.headroom,
         error_feedback: args.error_feedback,
         equalize: !args.no_equalize,

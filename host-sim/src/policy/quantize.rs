@@ -33,6 +33,7 @@
 
 use rlfc_core::policy::quant::{TANH_HIDDEN_OUTPUT_SCALE, TANH_INPUT_SCALE, TANH_OUTPUT_SCALE};
 use rlfc_core::policy::quant16::{MAX_BIAS_S64, MAX_SHIFT_S64};
+use rlfc_core::policy::quant32::{MAX_BIAS_Q32, MAX_SHIFT_Q32, MIN_SHIFT_Q32, pack_codes};
 use rlfc_core::policy::{Activation, LayerQuant, NumberFormat, Policy, WeightWidth};
 use serde::Serialize;
 
@@ -123,6 +124,12 @@ pub struct Quantized {
 /// `real = multiplier * 2^(shift - 31)` with `multiplier` in `[2^30, 2^31)` (TFLite's
 /// `QuantizeMultiplier`); 0 maps to `(0, 0)`, values below `2^-32` flush to `(0, 0)`.
 pub fn quantize_multiplier(real: f64) -> (i32, i32) {
+    quantize_multiplier_down_to(real, -31)
+}
+
+/// [`quantize_multiplier`] with shifts down to `min_shift` (values below `2^(min_shift - 1)`
+/// flush to `(0, 0)`): the int32 format takes shifts down to -62.
+pub fn quantize_multiplier_down_to(real: f64, min_shift: i32) -> (i32, i32) {
     if real <= 0.0 || !real.is_finite() {
         return (0, 0);
     }
@@ -133,7 +140,7 @@ pub fn quantize_multiplier(real: f64) -> (i32, i32) {
         q /= 2;
         shift += 1;
     }
-    if shift < -31 {
+    if shift < min_shift {
         return (0, 0);
     }
     if shift > 30 {
@@ -324,9 +331,17 @@ pub fn quantize(
             calibrate(&f32_policy, calibration, options.error_feedback),
         )
     };
-    let (params, layers) = match (options.format, options.format.q16_weights()) {
+    let scheme = match (
+        options.format.q16_weights(),
+        options.format.q32_weight_bits(),
+    ) {
+        (Some(width), _) => Some(Symmetric::Q16(width)),
+        (_, Some(bits)) => Some(Symmetric::Q32(bits)),
+        _ => None,
+    };
+    let (params, layers) = match (options.format, scheme) {
         (NumberFormat::Int8, _) => int8_params(desc, &calib)?,
-        (_, Some(width)) => q16_params(desc, &calib, width, options.headroom)?,
+        (_, Some(scheme)) => symmetric_params(desc, &calib, scheme, options.headroom)?,
         (format, None) => return Err(PolicyBuildError::NotFixedPoint(format)),
     };
     let bytes = write_file(desc, options.format, &params)?;
@@ -340,11 +355,67 @@ pub fn quantize(
     })
 }
 
-/// The int16x8 / int16 parameter block and the per-layer report.
-fn q16_params(
+/// The formats with symmetric activations and i64 accumulators: int16 activations with int8
+/// or int16 weights, or int32 activations with packed weights of some bits.
+#[derive(Clone, Copy, Debug)]
+enum Symmetric {
+    Q16(WeightWidth),
+    Q32(u8),
+}
+
+impl Symmetric {
+    /// Largest weight code.
+    fn weight_max_code(self) -> i32 {
+        match self {
+            Self::Q16(width) => width.max_code(),
+            Self::Q32(bits) => (1 << (bits - 1)) - 1,
+        }
+    }
+
+    /// Codes for `headroom * max |value|` of a hidden tensor (int32: 2^30, a bit below the
+    /// i32 range, so that f32 rounding of a scale cannot reach it), and of the last layer's
+    /// identity or ReLU output (int16 activations: 2^23, exact in f32).
+    fn codes(self, last: bool) -> f32 {
+        match (self, last) {
+            (Self::Q16(_), false) => 32767.0,
+            (Self::Q16(_), true) => (1u32 << 23) as f32,
+            (Self::Q32(_), _) => (1u32 << 30) as f32,
+        }
+    }
+
+    fn max_bias(self) -> i64 {
+        match self {
+            Self::Q16(_) => MAX_BIAS_S64,
+            Self::Q32(_) => MAX_BIAS_Q32,
+        }
+    }
+
+    /// The requantization multiplier and shift for `ratio` (`None`: the shift is too large).
+    fn multiplier(self, ratio: f64) -> Option<(i32, i32)> {
+        let (min, max) = match self {
+            Self::Q16(_) => (-31, MAX_SHIFT_S64),
+            Self::Q32(_) => (MIN_SHIFT_Q32, MAX_SHIFT_Q32),
+        };
+        let (m, s) = quantize_multiplier_down_to(ratio, min);
+        (s <= max).then_some((m, s))
+    }
+
+    fn push_weights(self, codes: &[i32], params: &mut Vec<u8>) {
+        match self {
+            Self::Q16(WeightWidth::I8) => params.extend(codes.iter().map(|&q| q as i8 as u8)),
+            Self::Q16(WeightWidth::I16) => {
+                params.extend(codes.iter().flat_map(|&q| (q as i16).to_le_bytes()))
+            }
+            Self::Q32(bits) => pack_codes(codes.iter().copied(), bits, params),
+        }
+    }
+}
+
+/// The int16x8 / int16 / int32 parameter block and the per-layer report.
+fn symmetric_params(
     desc: &ActorDesc,
     calib: &Calibration,
-    width: WeightWidth,
+    scheme: Symmetric,
     headroom: f32,
 ) -> Result<(Vec<u8>, Vec<LayerScales>), PolicyBuildError> {
     let ranges = &calib.ranges;
@@ -356,16 +427,16 @@ fn q16_params(
     push_f32s(&mut params, &input_offset);
     push_f32s(&mut params, &input_scale);
     let mut report = Vec::new();
-    let mut s_in = symmetric(ranges[0], 32767.0);
+    let mut s_in = symmetric(ranges[0], scheme.codes(false));
     let last = desc.layers.len() - 1;
     for (index, layer) in desc.layers.iter().enumerate() {
         let (out_min, out_max) = ranges[index + 1];
         let moment = calib.moments.as_ref().and_then(|m| m.get(index));
         let (codes, weight_scales) = layer_codes(
             layer,
-            width.max_code(),
+            scheme.weight_max_code(),
             s_in,
-            (MAX_BIAS_S64 / 2) as f64,
+            (scheme.max_bias() / 2) as f64,
             moment,
         );
         // A layer that stayed (almost) silent in calibration would get an output scale so small
@@ -373,8 +444,7 @@ fn q16_params(
         let ratio_floor = weight_scales.iter().fold(0.0f32, |m, &s| m.max(s)) * s_in / 4096.0;
         let s_out = match (layer.activation, index == last) {
             (Activation::Tanh, _) => TANH_OUTPUT_SCALE,
-            (_, false) => symmetric((out_min, out_max), 32767.0).max(ratio_floor),
-            (_, true) => symmetric((out_min, out_max), (1u32 << 23) as f32).max(ratio_floor),
+            (_, last) => symmetric((out_min, out_max), scheme.codes(last)).max(ratio_floor),
         };
         let s_target = if layer.activation == Activation::Tanh {
             TANH_INPUT_SCALE
@@ -389,14 +459,11 @@ fn q16_params(
         };
         params.extend_from_slice(&quant.to_le_bytes());
         let (mut bias, mut multiplier, mut shift) = (Vec::new(), Vec::new(), Vec::new());
-        match width {
-            WeightWidth::I8 => params.extend(codes.iter().map(|&q| q as i8 as u8)),
-            WeightWidth::I16 => params.extend(codes.iter().flat_map(|&q| (q as i16).to_le_bytes())),
-        }
+        scheme.push_weights(&codes, &mut params);
         for (c, &s_w) in weight_scales.iter().enumerate() {
             let acc_scale = f64::from(s_in) * f64::from(s_w);
             let b = (f64::from(layer.bias[c]) / acc_scale).round();
-            if b.is_nan() || b.abs() > MAX_BIAS_S64 as f64 {
+            if b.is_nan() || b.abs() > scheme.max_bias() as f64 {
                 return Err(PolicyBuildError::BiasOverflow {
                     layer: index,
                     channel: c,
@@ -405,14 +472,13 @@ fn q16_params(
             }
             bias.push(b as i64);
             let ratio = acc_scale / f64::from(s_target);
-            let (m, s) = quantize_multiplier(ratio);
-            if s > MAX_SHIFT_S64 {
-                return Err(PolicyBuildError::RatioOverflow {
+            let (m, s) = scheme
+                .multiplier(ratio)
+                .ok_or(PolicyBuildError::RatioOverflow {
                     layer: index,
                     channel: c,
                     ratio,
-                });
-            }
+                })?;
             multiplier.push(m);
             shift.push(s);
         }

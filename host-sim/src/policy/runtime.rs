@@ -128,6 +128,7 @@ struct Buffers {
     f32: Vec<f32>,
     i8: Vec<i8>,
     i16: Vec<i16>,
+    i32: Vec<i32>,
 }
 
 impl Buffers {
@@ -137,6 +138,7 @@ impl Buffers {
             f32: vec![0.0; need.f32],
             i8: vec![0; need.i8],
             i16: vec![0; need.i16],
+            i32: vec![0; need.i32],
         }
     }
 
@@ -145,6 +147,7 @@ impl Buffers {
             f32: &mut self.f32,
             i8: &mut self.i8,
             i16: &mut self.i16,
+            i32: &mut self.i32,
         }
     }
 }
