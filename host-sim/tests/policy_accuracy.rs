@@ -63,14 +63,20 @@ fn f32_inference_matches_the_f64_reference_to_1e_5_relative() {
 }
 
 #[test]
-fn int16_stays_within_1_percent_of_the_action_range_on_10000_observations() {
+fn fixed_point_stays_within_1_percent_of_the_action_range_on_10000_observations() {
     let desc = matlab_actor();
     let calibration = observations(&desc, 2000, 21);
     let validation = observations(&desc, 10_000, 22);
     let reference = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
-    // int16: the bound (1 % of the action range). int16x8 misses it (about 2 %, from
-    // the int8 weights); its bound here only guards against regressions.
-    for (format, bound) in [(NumberFormat::Int16, 0.01), (NumberFormat::Int16x8, 0.03)] {
+    // int16, int32 with 16-bit weights, and int32 with 10-bit weights (the one that fits
+    // 200 KB of flash): the bound (1 % of the action range). int16x8 misses it
+    // (about 2 %, from the int8 weights); its bound here only guards against regressions.
+    for (format, bound) in [
+        (NumberFormat::Int16, 0.01),
+        (NumberFormat::Int32 { weight_bits: 16 }, 0.01),
+        (NumberFormat::Int32 { weight_bits: 10 }, 0.01),
+        (NumberFormat::Int16x8, 0.03),
+    ] {
         let options = QuantizeOptions {
             format,
             ..QuantizeOptions::default()
@@ -115,6 +121,7 @@ fn channels_with_almost_no_weights_and_silent_layers_still_quantize() {
         let reference = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
         for format in [
             NumberFormat::Int16,
+            NumberFormat::Int32 { weight_bits: 16 },
             NumberFormat::Int16x8,
             NumberFormat::Int8,
         ] {
@@ -130,7 +137,7 @@ fn channels_with_almost_no_weights_and_silent_layers_still_quantize() {
                 "{format}: max {:.3} % of the range",
                 100.0 * e.max_fraction_of_range
             );
-            if format == NumberFormat::Int16 {
+            if matches!(format, NumberFormat::Int16 | NumberFormat::Int32 { .. }) {
                 assert!(e.max_fraction_of_range <= 0.01, "{format}: {e:?}");
             }
         }

@@ -24,6 +24,9 @@ fn files() -> Vec<(NumberFormat, Vec<u8>)> {
         NumberFormat::Int8,
         NumberFormat::Int16x8,
         NumberFormat::Int16,
+        NumberFormat::Int32 { weight_bits: 16 },
+        NumberFormat::Int32 { weight_bits: 10 },
+        NumberFormat::Int32 { weight_bits: 3 },
     ] {
         let options = QuantizeOptions {
             format,
