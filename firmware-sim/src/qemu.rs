@@ -24,6 +24,8 @@ pub enum FirmwareKind {
     Control(PathBuf),
     /// The online Q-learner of the homework MDP.
     Mdp,
+    /// Inference only: this policy file's actions on [`INFERENCE_SAMPLES`] observations.
+    Inference(PathBuf),
 }
 
 /// Building or inspecting the firmware failed.
@@ -72,6 +74,7 @@ pub fn build_firmware(kind: &FirmwareKind) -> Result<PathBuf, FirmwareError> {
     match kind {
         FirmwareKind::Control(policy) => command.arg("control").arg(policy),
         FirmwareKind::Mdp => command.arg("mdp"),
+        FirmwareKind::Inference(policy) => command.arg("infer").arg(policy),
     };
     let output = command.output().map_err(|source| FirmwareError::Spawn {
         script: script.display().to_string(),
@@ -339,4 +342,110 @@ impl Drop for QemuDevice {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// Observations the inference firmware computes.
+pub const INFERENCE_SAMPLES: usize = 16;
+
+/// The observations the inference firmware (firmware-sim/qemu/src/bin/infer.rs) feeds its
+/// actor: xorshift32 from `0x2545_F491`, each value `(x >> 8) * 2^-22 - 2` (exact in f32),
+/// `obs` per row, [`INFERENCE_SAMPLES`] rows.
+pub fn inference_observations(obs: usize) -> Vec<f32> {
+    let mut x = 0x2545_F491u32;
+    (0..obs * INFERENCE_SAMPLES)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x >> 8) as f32 * (1.0 / 4_194_304.0) - 2.0
+        })
+        .collect()
+}
+
+/// What the inference firmware printed.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct InferenceRun {
+    /// The actions, row-major ([`INFERENCE_SAMPLES`] rows).
+    pub actions: Vec<f32>,
+    /// Instructions of the slowest forward pass (from the device's SysTick ticks).
+    pub instructions: f64,
+    /// Peak stack, bytes.
+    pub stack_peak: u32,
+    /// Static memory of the image.
+    pub memory: ElfMemory,
+}
+
+/// Runs the inference image `elf` under QEMU to its exit and reads what it printed.
+pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, DeviceError> {
+    let exited = |status: String, stderr: String| DeviceError::Exited { status, stderr };
+    let mut child = Command::new(&options.program)
+        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nodefaults"])
+        .args(["-display", "none", "-monitor", "none"])
+        .arg("-icount")
+        .arg(format!("shift={}", options.icount_shift))
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .arg("-kernel")
+        .arg(elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait()? {
+            break status;
+        }
+        if start.elapsed() > options.timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(exited(
+                "killed after the timeout".into(),
+                format!("no exit within {:?}", options.timeout),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let mut stdout = String::new();
+    if let Some(mut out) = child.stdout.take() {
+        out.read_to_string(&mut stdout)?;
+    }
+    if !status.success() {
+        let mut stderr = String::new();
+        if let Some(mut e) = child.stderr.take() {
+            let _ = e.read_to_string(&mut stderr);
+        }
+        return Err(exited(
+            status.to_string(),
+            format!("{}{}", stderr.trim(), stdout.trim()),
+        ));
+    }
+    let garbled = || exited(status.to_string(), format!("unexpected output: {stdout}"));
+    let mut actions = Vec::new();
+    let mut summary = None;
+    for line in stdout.lines() {
+        if let Some(rest) = line.strip_prefix("ticks ") {
+            // "ticks T hz H stack S fixed B"
+            let words: Vec<&str> = rest.split_whitespace().collect();
+            let number = |i: usize| words.get(i).and_then(|w| w.parse::<u64>().ok());
+            summary = Some((
+                number(0).ok_or_else(garbled)?,
+                number(2).ok_or_else(garbled)?,
+                number(4).ok_or_else(garbled)?,
+            ));
+        } else {
+            for word in line.split_whitespace() {
+                let bits = u32::from_str_radix(word, 16).map_err(|_| garbled())?;
+                actions.push(f32::from_bits(bits));
+            }
+        }
+    }
+    let (ticks, hz, stack) = summary.ok_or_else(garbled)?;
+    let ns = ticks as f64 * 1e9 / hz.max(1) as f64;
+    let memory = elf_memory(elf).map_err(|e| exited(status.to_string(), e.to_string()))?;
+    Ok(InferenceRun {
+        actions,
+        instructions: ns / f64::from(1u32 << options.icount_shift),
+        stack_peak: stack as u32,
+        memory,
+    })
 }
