@@ -105,8 +105,15 @@ impl<'a> Codes<'a> {
     /// The next code, sign-extended.
     #[inline(always)]
     fn next_code(&mut self) -> i32 {
-        while self.have < self.bits {
-            self.fill();
+        if self.have < self.bits {
+            // Two bytes at once (`have < bits <= 16`, so `have + 16 <= 31`).
+            let pair = match self.bytes.get(self.next..self.next + 2) {
+                Some(&[a, b]) => u32::from(u16::from_le_bytes([a, b])),
+                _ => u32::from(self.bytes.get(self.next).copied().unwrap_or(0)),
+            };
+            self.buffer |= pair << self.have;
+            self.have += 16;
+            self.next += 2;
         }
         let unused = 32 - self.bits;
         let code = ((self.buffer << unused) as i32) >> unused;
@@ -226,13 +233,44 @@ impl<'a> DenseQ32<'a> {
     #[inline]
     fn channels_into(&self, x: &[i32], mut out: impl FnMut(usize, i32)) {
         let mut codes = Codes::new(self.weights, self.bits);
-        for (c, (bias, multiplier, shift)) in self.channels().enumerate() {
-            let mut acc = bias;
-            for &x in x {
-                acc += i64::from(codes.next_code()) * i64::from(x);
-            }
-            out(c, requantize_q31(acc, multiplier, shift));
+        for (c, channel) in self.channels().enumerate() {
+            out(c, self.channel(c, x, &mut codes, channel));
         }
+    }
+
+    /// Channel `c`'s requantized accumulator. 16- and 8-bit codes are whole bytes and are read
+    /// directly; other widths come from `codes`, which the channels share in order. One copy
+    /// of the loops (not inlined) serves the hidden and the output layers.
+    #[inline(never)]
+    fn channel(
+        &self,
+        c: usize,
+        x: &[i32],
+        codes: &mut Codes<'_>,
+        (bias, multiplier, shift): (i64, i32, i32),
+    ) -> i32 {
+        let inputs = x.len();
+        let mut acc = bias;
+        match self.bits {
+            16 => {
+                let row = self.weights.get(2 * c * inputs..2 * (c + 1) * inputs);
+                for (w, &x) in row.unwrap_or_default().chunks_exact(2).zip(x) {
+                    acc += i64::from(i16::from_le_bytes([w[0], w[1]])) * i64::from(x);
+                }
+            }
+            8 => {
+                let row = self.weights.get(c * inputs..(c + 1) * inputs);
+                for (&w, &x) in row.unwrap_or_default().iter().zip(x) {
+                    acc += i64::from(w as i8) * i64::from(x);
+                }
+            }
+            _ => {
+                for &x in x {
+                    acc += i64::from(codes.next_code()) * i64::from(x);
+                }
+            }
+        }
+        requantize_q31(acc, multiplier, shift)
     }
 
     /// A hidden layer: int32 input to int32 output (activation fused).
