@@ -59,68 +59,21 @@ pub const fn packed_bytes(count: u64, bits: u8) -> u64 {
     (count * bits as u64).div_ceil(8)
 }
 
-/// Reads consecutive `bits`-bit two's-complement codes from a little-endian bit stream.
-/// Past the end of `bytes` it reads zero bits (the decoder guarantees the length).
-struct Codes<'a> {
-    bytes: &'a [u8],
-    next: usize,
-    buffer: u32,
-    have: u32,
-    bits: u32,
-}
-
-impl<'a> Codes<'a> {
-    fn new(bytes: &'a [u8], bits: u8) -> Self {
-        Self {
-            bytes,
-            next: 0,
-            buffer: 0,
-            have: 0,
-            bits: u32::from(bits.clamp(MIN_WEIGHT_BITS, MAX_WEIGHT_BITS)),
+/// The `bits`-bit two's-complement code that starts at bit `bit` of the little-endian stream
+/// `bytes`, sign-extended (bits past the end read as 0). One unaligned 32-bit window holds it:
+/// `bit % 8 + bits <= 23`.
+#[inline(always)]
+fn code_at(bytes: &[u8], bit: usize, bits: u32) -> i32 {
+    let at = bit / 8;
+    let window = match bytes.get(at..at + 4) {
+        Some(&[a, b, c, d]) => u32::from_le_bytes([a, b, c, d]),
+        _ => {
+            let byte = |k: usize| u32::from(bytes.get(at + k).copied().unwrap_or(0));
+            byte(0) | byte(1) << 8 | byte(2) << 16
         }
-    }
-
-    /// Skips `count` codes.
-    fn skip(&mut self, count: usize) {
-        let bit = count.saturating_mul(self.bits as usize);
-        self.next = bit / 8;
-        self.buffer = 0;
-        self.have = 0;
-        let rest = (bit % 8) as u32;
-        if rest > 0 {
-            self.fill();
-            self.buffer >>= rest;
-            self.have -= rest;
-        }
-    }
-
-    #[inline(always)]
-    fn fill(&mut self) {
-        let byte = self.bytes.get(self.next).copied().unwrap_or(0);
-        self.buffer |= u32::from(byte) << self.have;
-        self.have += 8;
-        self.next += 1;
-    }
-
-    /// The next code, sign-extended.
-    #[inline(always)]
-    fn next_code(&mut self) -> i32 {
-        if self.have < self.bits {
-            // Two bytes at once (`have < bits <= 16`, so `have + 16 <= 31`).
-            let pair = match self.bytes.get(self.next..self.next + 2) {
-                Some(&[a, b]) => u32::from(u16::from_le_bytes([a, b])),
-                _ => u32::from(self.bytes.get(self.next).copied().unwrap_or(0)),
-            };
-            self.buffer |= pair << self.have;
-            self.have += 16;
-            self.next += 2;
-        }
-        let unused = 32 - self.bits;
-        let code = ((self.buffer << unused) as i32) >> unused;
-        self.buffer >>= self.bits;
-        self.have -= self.bits;
-        code
-    }
+    };
+    let unused = 32 - bits;
+    (((window >> (bit % 8)) << unused) as i32) >> unused
 }
 
 /// Writes `codes` as a packed little-endian bit stream of `bits`-bit two's-complement codes
@@ -213,9 +166,9 @@ impl<'a> DenseQ32<'a> {
         if input >= inputs || output >= outputs {
             return None;
         }
-        let mut codes = Codes::new(self.weights, self.bits);
-        codes.skip(output * inputs + input);
-        Some(codes.next_code())
+        let bits = u32::from(self.bits.clamp(MIN_WEIGHT_BITS, MAX_WEIGHT_BITS));
+        let bit = (output * inputs + input).checked_mul(bits as usize)?;
+        Some(code_at(self.weights, bit, bits))
     }
 
     /// Quantizes the (normalized) f32 input of the first layer:
@@ -232,23 +185,16 @@ impl<'a> DenseQ32<'a> {
     /// Every channel's requantized accumulator, in order, passed to `out`.
     #[inline]
     fn channels_into(&self, x: &[i32], mut out: impl FnMut(usize, i32)) {
-        let mut codes = Codes::new(self.weights, self.bits);
         for (c, channel) in self.channels().enumerate() {
-            out(c, self.channel(c, x, &mut codes, channel));
+            out(c, self.channel(c, x, channel));
         }
     }
 
     /// Channel `c`'s requantized accumulator. 16- and 8-bit codes are whole bytes and are read
-    /// directly; other widths come from `codes`, which the channels share in order. One copy
-    /// of the loops (not inlined) serves the hidden and the output layers.
+    /// directly; other widths one 32-bit window per code ([`code_at`]). One copy of the loops
+    /// (not inlined) serves the hidden and the output layers.
     #[inline(never)]
-    fn channel(
-        &self,
-        c: usize,
-        x: &[i32],
-        codes: &mut Codes<'_>,
-        (bias, multiplier, shift): (i64, i32, i32),
-    ) -> i32 {
+    fn channel(&self, c: usize, x: &[i32], (bias, multiplier, shift): (i64, i32, i32)) -> i32 {
         let inputs = x.len();
         let mut acc = bias;
         match self.bits {
@@ -265,8 +211,11 @@ impl<'a> DenseQ32<'a> {
                 }
             }
             _ => {
+                let bits = u32::from(self.bits.clamp(MIN_WEIGHT_BITS, MAX_WEIGHT_BITS));
+                let mut bit = c * inputs * bits as usize;
                 for &x in x {
-                    acc += i64::from(codes.next_code()) * i64::from(x);
+                    acc += i64::from(code_at(self.weights, bit, bits)) * i64::from(x);
+                    bit += bits as usize;
                 }
             }
         }
@@ -327,14 +276,11 @@ mod tests {
             let mut bytes = Vec::new();
             pack_codes(codes.iter().copied(), bits, &mut bytes);
             assert_eq!(bytes.len() as u64, packed_bytes(codes.len() as u64, bits));
-            let mut reader = Codes::new(&bytes, bits);
-            let read: Vec<i32> = codes.iter().map(|_| reader.next_code()).collect();
+            let b = u32::from(bits);
+            let read: Vec<i32> = (0..codes.len())
+                .map(|k| code_at(&bytes, k * b as usize, b))
+                .collect();
             assert_eq!(read, codes, "{bits} bits");
-            for at in [0, 1, 100, 256] {
-                let mut reader = Codes::new(&bytes, bits);
-                reader.skip(at);
-                assert_eq!(reader.next_code(), codes[at], "{bits} bits, code {at}");
-            }
         }
     }
 
