@@ -22,6 +22,8 @@ fn files(h1: usize, h2: usize) -> Vec<(NumberFormat, Vec<u8>)> {
         NumberFormat::Int16x8,
         NumberFormat::Int16,
         NumberFormat::Int8,
+        NumberFormat::Int32 { weight_bits: 16 },
+        NumberFormat::Int32 { weight_bits: 10 },
     ] {
         let options = QuantizeOptions {
             format,

@@ -55,9 +55,10 @@ fn main() -> ! {
         }
         hprintln!();
     }
+    // u32 (saturated): printing a u64 would link 64-bit division for the digits.
     hprintln!(
         "ticks {} hz {} stack {} fixed {}",
-        worst,
+        u32::try_from(worst).unwrap_or(u32::MAX),
         clock.hz(),
         rlfc_qemu::stack_peak(),
         FIXED_POINT
