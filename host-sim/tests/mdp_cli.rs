@@ -442,6 +442,20 @@ fn bad_options_of_the_policy_commands_are_one_clear_error() {
         );
     }
     assert!(!dir.path().join("q.rlfp").exists(), "nothing written");
+    // A plant whose sizes are not the policy's.
+    fails_with(
+        &[
+            "policy",
+            "quantize",
+            &policy,
+            "--calib-env",
+            "pendulum",
+            "--out",
+            &out,
+        ],
+        "pendulum takes 3 observations and 1 actions",
+    );
+    assert!(!dir.path().join("q.rlfp").exists(), "nothing written");
     fails_with(
         &[
             "hil",

@@ -65,8 +65,16 @@ pub struct QuantizeArgs {
     /// The f32 policy file to quantize.
     pub input: PathBuf,
     /// Calibration observations as CSV (recorded from rollouts: the best choice).
-    #[arg(long, value_name = "OBS.csv", conflicts_with = "random")]
+    #[arg(long, value_name = "OBS.csv", conflicts_with_all = ["random", "calib_env"])]
     pub calib: Option<PathBuf>,
+    /// Instead of --calib, record the observations of the f32 policy's own episodes on this
+    /// plant: --calib-rows of them from episode seeds 1000 on for calibration, and 10,000
+    /// held-out ones from seeds 2000 on for validation (unless --validate is given).
+    #[arg(long, value_name = "PLANT", conflicts_with = "random")]
+    pub calib_env: Option<crate::env::EnvKind>,
+    /// With --calib-env: calibration observations to record.
+    #[arg(long, default_value_t = 4000, value_name = "N")]
+    pub calib_rows: usize,
     /// Instead of --calib, N standard-normal observations.
     #[arg(long, value_name = "N")]
     pub random: Option<usize>,
@@ -356,15 +364,37 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     }
     let desc = ActorDesc::from_policy(&policy)?;
     let n_obs = desc.observations();
-    let calib = match (&args.calib, args.random) {
-        (Some(path), _) => read_obs_csv(path, n_obs)?,
-        (None, Some(n)) => random_observations(n_obs, n, args.seed),
-        (None, None) => bail!("give --calib OBS.csv or --random N"),
+    let record = |first_seed: u64, rows: usize| -> anyhow::Result<Vec<f32>> {
+        let kind = args.calib_env.context("no plant")?;
+        let mut env = crate::env::make(kind)?;
+        let spec = env.spec().clone();
+        if spec.obs_dim() != n_obs || spec.act_dim() != desc.actions() {
+            bail!(
+                "{} takes {} observations and {} actions; {} has {n_obs} and {}",
+                kind.name(),
+                spec.obs_dim(),
+                spec.act_dim(),
+                args.input.display(),
+                desc.actions()
+            );
+        }
+        crate::policy::LoadedPolicy::from_bytes(bytes.clone())?.record_observations(
+            env.as_mut(),
+            first_seed,
+            rows,
+        )
     };
-    let validation = match (&args.validate, args.random) {
-        (Some(path), _) => Some(read_obs_csv(path, n_obs)?),
-        (None, Some(_)) => Some(random_observations(n_obs, 10_000, args.seed + 1)),
-        (None, None) => None,
+    let calib = match (&args.calib, args.random, args.calib_env) {
+        (Some(path), _, _) => read_obs_csv(path, n_obs)?,
+        (None, Some(n), _) => random_observations(n_obs, n, args.seed),
+        (None, None, Some(_)) => record(1000, args.calib_rows)?,
+        (None, None, None) => bail!("give --calib OBS.csv, --calib-env PLANT or --random N"),
+    };
+    let validation = match (&args.validate, args.random, args.calib_env) {
+        (Some(path), _, _) => Some(read_obs_csv(path, n_obs)?),
+        (None, Some(_), _) => Some(random_observations(n_obs, 10_000, args.seed + 1)),
+        (None, None, Some(_)) => Some(record(2000, 10_000)?),
+        (None, None, None) => None,
     };
     let options = QuantizeOptions {
         format: args.format.number_format(args.weight_bits),
