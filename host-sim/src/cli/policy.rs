@@ -447,6 +447,14 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
             let candidate = LoadedPolicy::from_bytes(q.bytes.clone())?;
             let e = measure_error(&reference, &candidate, &obs)?;
             print("validation", &e);
+            if e.max_fraction_of_range > 0.01 {
+                let hint = match options.format {
+                    NumberFormat::Int32 { weight_bits } if weight_bits < 16 => "more --weight-bits",
+                    NumberFormat::Int32 { .. } => "more calibration observations",
+                    _ => "--format int32 (int32 activations)",
+                };
+                outln!("note: above 1 % of the action range; try {hint}");
+            }
             Some(e)
         }
         None => None,
