@@ -1,5 +1,5 @@
 //! Actors with compile-time layer sizes over a decoded [`Policy`]: one type per depth
-//! (1, 2 or 3 hidden layers), either number format, weights read in place.
+//! (1, 2 or 3 hidden layers), any number format, weights read in place.
 //!
 //! RAM: the actor itself holds only slices into the file; [`Actor2::forward`] keeps the
 //! normalized observation and one buffer per hidden layer on the stack (f32: `4 * (OBS + H1 +
@@ -96,7 +96,7 @@ macro_rules! actor_doc {
     () => {
         "\n\nConstruct with `new(&policy)`, which fails with [`PolicyError::Architecture`] \
          naming the dimension when the file's sizes differ from the compiled ones. \
-         `forward` is infallible: normalization, the dense layers (f32 or int8, as in the \
+         `forward` is infallible: normalization, the dense layers (f32 or fixed point, as in the \
          file), then action scaling."
     };
 }

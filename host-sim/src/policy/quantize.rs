@@ -1,8 +1,9 @@
 //! Post-training quantization to the fixed-point formats, calibrated on recorded observations.
 //!
-//! Two schemes (see `rlfc_core::policy::quant` and `rlfc_core::policy::quant16`), both after
-//! one exact rewrite of the network: every input feature is rescaled to a calibration range of
-//! 1, the factor moved into the first layer's weights ([`QuantizeOptions::equalize`]).
+//! Two schemes (see `rlfc_core::policy::quant`, `rlfc_core::policy::quant16` and
+//! `rlfc_core::policy::quant32`), both after one exact rewrite of the network: every input
+//! feature is rescaled to a calibration range of 1, the factor moved into the first layer's
+//! weights ([`QuantizeOptions::equalize`]).
 //!
 //! **int16 / int16x8** (the default is int16; int16x8 is CMSIS-NN s16 / TFLite 16x8):
 //! - weights: symmetric per output channel, `s_w[c] = max_i |W[c][i]| / 127` (int16: `/ 32767`);
@@ -15,6 +16,10 @@
 //!   output scale, or 2^-12 for tanh layers;
 //! - last layer: tanh by the Q3.12 -> Q0.15 table, identity/ReLU with
 //!   `s = headroom * max |y| / 2^23`.
+//!
+//! **int32** (int32 activations, `b`-bit packed weights) follows the same rules with
+//! `s_w[c] = max_i |W[c][i]| / (2^(b-1) - 1)`, activation scales `headroom * max |value| /
+//! 2^30` (hidden and last layers), biases up to 2^58 and shifts down to -62.
 //!
 //! **int8** (CMSIS-NN s8 / TFLite int8; kept for comparison, it misses the 1 % bound):
 //!
@@ -83,10 +88,12 @@ pub struct ErrorStats {
 /// How to quantize.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuantizeOptions {
-    /// Target format: `Int16` (default: the only one within 1 % of the action range on the
-    /// 29-400-300-6 test actor), `Int16x8` (half the weight flash, about 2 %) or `Int8`.
+    /// Target format: `Int16` (default: within 1 % of the action range on the 29-400-300-6
+    /// test actor and the walking TD3 actor, and the fastest accurate one on the device),
+    /// `Int32 { weight_bits }` (16 bits: steep trained actors such as the walking DDPG one;
+    /// 10 bits: the 400-300 actor in 200 KB of flash), `Int16x8` (about 2 %) or `Int8`.
     pub format: NumberFormat,
-    /// int16x8 / int16 only: activation ranges are `headroom` times the largest magnitude seen
+    /// int16x8 / int16 / int32: activation ranges are `headroom` times the largest magnitude seen
     /// in calibration, so that observations beyond the calibration set do not saturate.
     /// Default 2 (one bit of the 15).
     pub headroom: f32,
