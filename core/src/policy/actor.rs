@@ -499,129 +499,125 @@ mod tests {
         out[..n].to_vec()
     }
 
-    /// The tiny net in int16x8: inputs and hidden outputs Q3.12, weights as in the int8 file.
-    pub(crate) fn tiny_int16x8_file() -> Vec<u8> {
-        let header = Header::new(NumberFormat::Int16x8, &tiny_layers(), Metadata::EMPTY).unwrap();
-        let mut p = Vec::new();
-        let f32s = |p: &mut Vec<u8>, v: &[f32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
-        let i32s = |p: &mut Vec<u8>, v: &[i32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
-        let i64s = |p: &mut Vec<u8>, v: &[i64]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
-        f32s(&mut p, &[0.0, 0.0, 1.0, 1.0]);
-        let q0 = LayerQuant {
-            input_scale: 1.0 / 4096.0,
-            input_zero_point: 0,
-            output_scale: 1.0 / 4096.0,
-            output_zero_point: 0,
-        };
-        p.extend(q0.to_le_bytes());
-        p.extend([64u8, 0, 0, 64]); // W0 = I with s_w = 1/64
-        i64s(&mut p, &[0, 0]); // bias
-        i32s(&mut p, &[1 << 30, 1 << 30]); // s_in s_w / s_out = 2^-6
-        i32s(&mut p, &[-5, -5]);
-        let q1 = LayerQuant {
-            output_scale: 1.0 / 32768.0,
-            ..q0
-        };
-        p.extend(q1.to_le_bytes());
-        p.extend([64u8, (-64i8) as u8]); // W1 = [1, -1]
-        i64s(&mut p, &[0]);
-        i32s(&mut p, &[1 << 30]); // s_in s_w / 2^-12 = 2^-6
-        i32s(&mut p, &[-5]);
-        f32s(&mut p, &[1.0, 0.0]);
-        let mut out = [0u8; 256];
-        let n = encode(&header, &p, &mut out).unwrap();
-        out[..n].to_vec()
-    }
-
-    /// The tiny net in int32 with 10-bit weights: inputs and hidden outputs at scale 2^-20,
-    /// weights 1 as code 256 (s_w = 1/256).
-    pub(crate) fn tiny_int32_file() -> Vec<u8> {
-        let format = NumberFormat::Int32 { weight_bits: 10 };
+    /// The tiny net with symmetric activations (int16x8 or int32): inputs and hidden outputs at
+    /// scale `2^-scale_bits`, weight 1 as code `one` (a power of two) written by `push`.
+    fn tiny_symmetric_file(
+        format: NumberFormat,
+        scale_bits: i32,
+        one: i32,
+        push: fn(&[i32], &mut Vec<u8>),
+    ) -> Vec<u8> {
         let header = Header::new(format, &tiny_layers(), Metadata::EMPTY).unwrap();
         let mut p = Vec::new();
         let f32s = |p: &mut Vec<u8>, v: &[f32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
         let i32s = |p: &mut Vec<u8>, v: &[i32]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
         let i64s = |p: &mut Vec<u8>, v: &[i64]| p.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        let one_bits = one.trailing_zeros() as i32;
         f32s(&mut p, &[0.0, 0.0, 1.0, 1.0]);
+        let scale = libm::exp2f(-scale_bits as f32);
         let q0 = LayerQuant {
-            input_scale: 1.0 / 1_048_576.0,
+            input_scale: scale,
             input_zero_point: 0,
-            output_scale: 1.0 / 1_048_576.0,
+            output_scale: scale,
             output_zero_point: 0,
         };
         p.extend(q0.to_le_bytes());
-        crate::policy::quant32::pack_codes([256, 0, 0, 256], 10, &mut p); // W0 = I
+        push(&[one, 0, 0, one], &mut p); // W0 = I with s_w = 1 / one
         i64s(&mut p, &[0, 0]); // bias
-        i32s(&mut p, &[1 << 30, 1 << 30]); // s_in s_w / s_out = 2^-8
-        i32s(&mut p, &[-7, -7]);
+        // s_in s_w / s_out = 1 / one = 2^30 * 2^(shift - 31).
+        i32s(&mut p, &[1 << 30, 1 << 30]);
+        i32s(&mut p, &[1 - one_bits, 1 - one_bits]);
         let q1 = LayerQuant {
             output_scale: 1.0 / 32768.0,
             ..q0
         };
         p.extend(q1.to_le_bytes());
-        crate::policy::quant32::pack_codes([256, -256], 10, &mut p); // W1 = [1, -1]
+        push(&[one, -one], &mut p); // W1 = [1, -1]
         i64s(&mut p, &[0]);
-        i32s(&mut p, &[1 << 30]); // s_in s_w / 2^-12 = 2^-16
-        i32s(&mut p, &[-15]);
+        // s_in s_w / 2^-12 = 2^(12 - scale_bits) / one.
+        i32s(&mut p, &[1 << 30]);
+        i32s(&mut p, &[13 - scale_bits - one_bits]);
         f32s(&mut p, &[1.0, 0.0]);
         let mut out = [0u8; 256];
         let n = encode(&header, &p, &mut out).unwrap();
         out[..n].to_vec()
     }
 
+    /// The tiny net in int16x8: inputs and hidden outputs Q3.12, weights as in the int8 file.
+    pub(crate) fn tiny_int16x8_file() -> Vec<u8> {
+        let push = |w: &[i32], p: &mut Vec<u8>| p.extend(w.iter().map(|&w| w as i8 as u8));
+        tiny_symmetric_file(NumberFormat::Int16x8, 12, 64, push)
+    }
+
+    /// The tiny net in int32 with 10-bit weights: inputs and hidden outputs at scale 2^-20,
+    /// weight 1 as code 256.
+    pub(crate) fn tiny_int32_file() -> Vec<u8> {
+        let push = |w: &[i32], p: &mut Vec<u8>| {
+            crate::policy::quant32::pack_codes(w.iter().copied(), 10, p)
+        };
+        tiny_symmetric_file(NumberFormat::Int32 { weight_bits: 10 }, 20, 256, push)
+    }
+
+    /// Writes `value` at `at` of `good`, reseals the CRC and expects `fault` in `layer`.
+    fn assert_quant_fault(good: &[u8], at: usize, value: &[u8], layer: u8, fault: QuantFault) {
+        let mut bad = good.to_vec();
+        bad[at..at + value.len()].copy_from_slice(value);
+        let body = bad.len() - 4;
+        let crc = crate::policy::crc32(&bad[..body]);
+        bad[body..].copy_from_slice(&crc.to_le_bytes());
+        assert_eq!(
+            Policy::decode(&bad).unwrap_err(),
+            PolicyError::Quantization { layer, fault },
+            "{fault:?}"
+        );
+    }
+
     #[test]
-    fn int32_actor_computes_the_tiny_net_in_fixed_point() {
+    fn symmetric_actors_compute_the_tiny_net_in_fixed_point() {
+        for file in [tiny_int16x8_file(), tiny_int32_file()] {
+            let policy = Policy::decode(&file).unwrap();
+            let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
+            let mut action = [0.0];
+            actor.forward(&[0.5, 0.25], &mut action);
+            // q = [0.5, 0.25] / s; h = the same (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
+            assert_eq!(action[0], 8025.0 / 32768.0);
+            // Negative pre-activations go through ReLU to 0, then tanh(-0.25).
+            actor.forward(&[0.25, 0.5], &mut action);
+            assert_eq!(action[0], -8025.0 / 32768.0);
+            actor.forward(&[-0.5, -0.25], &mut action);
+            assert_eq!(action[0], 0.0);
+        }
         let file = tiny_int32_file();
         let policy = Policy::decode(&file).unwrap();
         assert_eq!(policy.dense_q32(0).unwrap().weight(1, 1), Some(256));
         assert_eq!(policy.dense_q32(1).unwrap().weight(0, 1), Some(-256));
-        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
-        let mut action = [0.0];
-        actor.forward(&[0.5, 0.25], &mut action);
-        // q = [2^19, 2^18]; h = [2^19, 2^18] (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
-        assert_eq!(action[0], 8025.0 / 32768.0);
-        actor.forward(&[0.25, 0.5], &mut action);
-        assert_eq!(action[0], -8025.0 / 32768.0);
-        actor.forward(&[-0.5, -0.25], &mut action);
-        assert_eq!(action[0], 0.0);
     }
 
     #[test]
     fn int32_faults_are_rejected() {
         let good = tiny_int32_file();
-        let policy = Policy::decode(&good).unwrap();
-        let header_len = policy.header_len();
-        // Layer 1's block: after normalization (16) and layer 0 (16 + 5 + 32).
+        let header_len = Policy::decode(&good).unwrap().header_len();
+        // Layer 1's block: after normalization (16) and layer 0 (16 + 5 + 32); its 2 weights
+        // take 3 bytes.
         let layer1 = header_len + 16 + 16 + 5 + 32;
-        let cases: [(usize, &[u8], QuantFault); 3] = [
-            (
-                layer1 + 16 + 3,
-                &((1i64 << 58) + 1).to_le_bytes(),
-                QuantFault::Bias { channel: 0 },
-            ),
-            (
-                layer1 + 16 + 3 + 12,
-                &31i32.to_le_bytes(),
-                QuantFault::Shift { channel: 0 },
-            ),
-            (
-                layer1 + 16 + 3 + 12,
-                &(-63i32).to_le_bytes(),
-                QuantFault::Shift { channel: 0 },
-            ),
-        ];
-        for (at, value, fault) in cases {
-            let mut bad = good.clone();
-            bad[at..at + value.len()].copy_from_slice(value);
-            let body = bad.len() - 4;
-            let crc = crate::policy::crc32(&bad[..body]);
-            bad[body..].copy_from_slice(&crc.to_le_bytes());
-            assert_eq!(
-                Policy::decode(&bad).unwrap_err(),
-                PolicyError::Quantization { layer: 1, fault },
-                "{fault:?}"
-            );
-        }
+        let bias = layer1 + 16 + 3;
+        let fault = |at, value: &[u8], fault| assert_quant_fault(&good, at, value, 1, fault);
+        let channel = 0;
+        fault(
+            bias,
+            &((1i64 << 58) + 1).to_le_bytes(),
+            QuantFault::Bias { channel },
+        );
+        fault(
+            bias + 12,
+            &31i32.to_le_bytes(),
+            QuantFault::Shift { channel },
+        );
+        fault(
+            bias + 12,
+            &(-63i32).to_le_bytes(),
+            QuantFault::Shift { channel },
+        );
         // Weight bits outside [2, 16]: the format byte follows the tag.
         for bits in [0u8, 1, 17, 255] {
             let mut bad = good.clone();
@@ -637,76 +633,41 @@ mod tests {
     }
 
     #[test]
-    fn int16x8_actor_computes_the_tiny_net_in_fixed_point() {
-        let file = tiny_int16x8_file();
-        let policy = Policy::decode(&file).unwrap();
-        let actor = Actor1::<2, 2, 1>::new(&policy).unwrap();
-        let mut action = [0.0];
-        actor.forward(&[0.5, 0.25], &mut action);
-        // q = [2048, 1024]; h = [2048, 1024] (0.5, 0.25); pre = 0.25 in Q12 = 1024; table[8].
-        assert_eq!(action[0], 8025.0 / 32768.0);
-        // Negative pre-activations go through ReLU to 0, then tanh(-0.25).
-        actor.forward(&[0.25, 0.5], &mut action);
-        assert_eq!(action[0], -8025.0 / 32768.0);
-        actor.forward(&[-0.5, -0.25], &mut action);
-        assert_eq!(action[0], 0.0);
-    }
-
-    #[test]
     fn int16x8_quantization_faults_are_rejected_with_their_layer() {
         let good = tiny_int16x8_file();
         let header_len = Policy::decode(&good).unwrap().header_len();
         let layer1 = header_len + 16 + 16 + 4 + 32; // after normalization and layer 0
-        let cases: [(usize, &[u8], u8, QuantFault); 6] = [
-            (
-                header_len + 20,
-                &1i32.to_le_bytes(),
-                0,
-                QuantFault::ZeroPoint,
-            ),
-            (
-                layer1,
-                &(1.0f32 / 16.0).to_bits().to_le_bytes(),
-                1,
-                QuantFault::Chain,
-            ),
-            (
-                layer1 + 8,
-                &(1.0f32 / 256.0).to_bits().to_le_bytes(),
-                1,
-                QuantFault::TanhScale,
-            ),
-            (
-                layer1 + 16 + 2 + 12,
-                &15i32.to_le_bytes(),
-                1,
-                QuantFault::Shift { channel: 0 },
-            ),
-            (
-                layer1 + 16 + 2 + 8,
-                &(-1i32).to_le_bytes(),
-                1,
-                QuantFault::Multiplier { channel: 0 },
-            ),
-            (
-                layer1 + 16 + 2,
-                &((1i64 << 40) + 1).to_le_bytes(),
-                1,
-                QuantFault::Bias { channel: 0 },
-            ),
-        ];
-        for (at, value, layer, fault) in cases {
-            let mut bad = good.clone();
-            bad[at..at + value.len()].copy_from_slice(value);
-            let body = bad.len() - 4;
-            let crc = crate::policy::crc32(&bad[..body]);
-            bad[body..].copy_from_slice(&crc.to_le_bytes());
-            assert_eq!(
-                Policy::decode(&bad).unwrap_err(),
-                PolicyError::Quantization { layer, fault },
-                "{fault:?}"
-            );
-        }
+        let bias = layer1 + 16 + 2;
+        let channel = 0;
+        let scale = |v: f32| v.to_bits().to_le_bytes();
+        let fault =
+            |at, value: &[u8], layer, fault| assert_quant_fault(&good, at, value, layer, fault);
+        fault(
+            header_len + 20,
+            &1i32.to_le_bytes(),
+            0,
+            QuantFault::ZeroPoint,
+        );
+        fault(layer1, &scale(1.0 / 16.0), 1, QuantFault::Chain);
+        fault(layer1 + 8, &scale(1.0 / 256.0), 1, QuantFault::TanhScale);
+        fault(
+            bias + 12,
+            &15i32.to_le_bytes(),
+            1,
+            QuantFault::Shift { channel },
+        );
+        fault(
+            bias + 8,
+            &(-1i32).to_le_bytes(),
+            1,
+            QuantFault::Multiplier { channel },
+        );
+        fault(
+            bias,
+            &((1i64 << 40) + 1).to_le_bytes(),
+            1,
+            QuantFault::Bias { channel },
+        );
     }
 
     #[test]
@@ -857,16 +818,7 @@ mod tests {
             ),
         ];
         for (at, value, layer, fault) in cases {
-            let mut bad = good.clone();
-            bad[at..at + 4].copy_from_slice(&value.to_le_bytes());
-            let body = bad.len() - 4;
-            let crc = crate::policy::crc32(&bad[..body]);
-            bad[body..].copy_from_slice(&crc.to_le_bytes());
-            assert_eq!(
-                Policy::decode(&bad).unwrap_err(),
-                PolicyError::Quantization { layer, fault },
-                "{fault:?}"
-            );
+            assert_quant_fault(&good, at, &value.to_le_bytes(), layer, fault);
         }
     }
 }
