@@ -92,6 +92,95 @@ fn try_array<T: Copy, const N: usize>(f: impl Fn(usize) -> Option<T>) -> Option<
     Some(out)
 }
 
+/// A fixed-point layer kind: its activation code, and the three steps every depth chains
+/// (quantize the input, hidden layers, the output layer), so that each actor writes the chain
+/// once for all fixed-point formats.
+trait FixedLayer {
+    /// The activation code (i8, i16 or i32).
+    type Code: Copy + Default;
+    fn quantize_input(&self, x: &[f32], q: &mut [Self::Code]);
+    fn forward(&self, x: &[Self::Code], y: &mut [Self::Code]);
+    fn forward_output(&self, x: &[Self::Code], y: &mut [f32]);
+}
+
+macro_rules! fixed_layer {
+    ($layer:ident, $code:ty) => {
+        impl FixedLayer for $layer<'_> {
+            type Code = $code;
+            #[inline(always)]
+            fn quantize_input(&self, x: &[f32], q: &mut [$code]) {
+                $layer::quantize_input(self, x, q)
+            }
+            #[inline(always)]
+            fn forward(&self, x: &[$code], y: &mut [$code]) {
+                $layer::forward(self, x, y)
+            }
+            #[inline(always)]
+            fn forward_output(&self, x: &[$code], y: &mut [f32]) {
+                $layer::forward_output(self, x, y)
+            }
+        }
+    };
+}
+fixed_layer!(DenseQ8, i8);
+fixed_layer!(DenseQ16, i16);
+fixed_layer!(DenseQ32, i32);
+
+/// `OBS -> H1 -> ACT` in fixed point, activations on the stack.
+#[inline(always)]
+fn fixed1<L: FixedLayer, const OBS: usize, const H1: usize, const ACT: usize>(
+    [l1, out]: &[L; 2],
+    x: &[f32; OBS],
+    action: &mut [f32; ACT],
+) {
+    let mut q = [L::Code::default(); OBS];
+    l1.quantize_input(x, &mut q);
+    let mut h1 = [L::Code::default(); H1];
+    l1.forward(&q, &mut h1);
+    out.forward_output(&h1, action);
+}
+
+/// `OBS -> H1 -> H2 -> ACT` in fixed point, activations on the stack.
+#[inline(always)]
+fn fixed2<L: FixedLayer, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>(
+    [l1, l2, out]: &[L; 3],
+    x: &[f32; OBS],
+    action: &mut [f32; ACT],
+) {
+    let mut q = [L::Code::default(); OBS];
+    l1.quantize_input(x, &mut q);
+    let mut h1 = [L::Code::default(); H1];
+    l1.forward(&q, &mut h1);
+    let mut h2 = [L::Code::default(); H2];
+    l2.forward(&h1, &mut h2);
+    out.forward_output(&h2, action);
+}
+
+/// `OBS -> H1 -> H2 -> H3 -> ACT` in fixed point, activations on the stack.
+#[inline(always)]
+fn fixed3<
+    L: FixedLayer,
+    const OBS: usize,
+    const H1: usize,
+    const H2: usize,
+    const H3: usize,
+    const ACT: usize,
+>(
+    [l1, l2, l3, out]: &[L; 4],
+    x: &[f32; OBS],
+    action: &mut [f32; ACT],
+) {
+    let mut q = [L::Code::default(); OBS];
+    l1.quantize_input(x, &mut q);
+    let mut h1 = [L::Code::default(); H1];
+    l1.forward(&q, &mut h1);
+    let mut h2 = [L::Code::default(); H2];
+    l2.forward(&h1, &mut h2);
+    let mut h3 = [L::Code::default(); H3];
+    l3.forward(&h2, &mut h3);
+    out.forward_output(&h3, action);
+}
+
 macro_rules! actor_doc {
     () => {
         "\n\nConstruct with `new(&policy)`, which fails with [`PolicyError::Architecture`] \
@@ -127,27 +216,9 @@ impl<'a, const OBS: usize, const H1: usize, const ACT: usize> Actor1<'a, OBS, H1
                 l1.forward(&x, &mut h1);
                 out.forward(&h1, action);
             }
-            Layers::Int8([l1, out]) => {
-                let mut q = [0i8; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i8; H1];
-                l1.forward(&q, &mut h1);
-                out.forward_output(&h1, action);
-            }
-            Layers::Q16([l1, out]) => {
-                let mut q = [0i16; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i16; H1];
-                l1.forward(&q, &mut h1);
-                out.forward_output(&h1, action);
-            }
-            Layers::Q32([l1, out]) => {
-                let mut q = [0i32; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i32; H1];
-                l1.forward(&q, &mut h1);
-                out.forward_output(&h1, action);
-            }
+            Layers::Int8(l) => fixed1::<_, OBS, H1, ACT>(l, &x, action),
+            Layers::Q16(l) => fixed1::<_, OBS, H1, ACT>(l, &x, action),
+            Layers::Q32(l) => fixed1::<_, OBS, H1, ACT>(l, &x, action),
         }
         self.net.scaling.apply(action);
     }
@@ -184,33 +255,9 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const ACT: usize>
                 l2.forward(&h1, &mut h2);
                 out.forward(&h2, action);
             }
-            Layers::Int8([l1, l2, out]) => {
-                let mut q = [0i8; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i8; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i8; H2];
-                l2.forward(&h1, &mut h2);
-                out.forward_output(&h2, action);
-            }
-            Layers::Q16([l1, l2, out]) => {
-                let mut q = [0i16; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i16; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i16; H2];
-                l2.forward(&h1, &mut h2);
-                out.forward_output(&h2, action);
-            }
-            Layers::Q32([l1, l2, out]) => {
-                let mut q = [0i32; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i32; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i32; H2];
-                l2.forward(&h1, &mut h2);
-                out.forward_output(&h2, action);
-            }
+            Layers::Int8(l) => fixed2::<_, OBS, H1, H2, ACT>(l, &x, action),
+            Layers::Q16(l) => fixed2::<_, OBS, H1, H2, ACT>(l, &x, action),
+            Layers::Q32(l) => fixed2::<_, OBS, H1, H2, ACT>(l, &x, action),
         }
         self.net.scaling.apply(action);
     }
@@ -255,39 +302,9 @@ impl<'a, const OBS: usize, const H1: usize, const H2: usize, const H3: usize, co
                 l3.forward(&h2, &mut h3);
                 out.forward(&h3, action);
             }
-            Layers::Int8([l1, l2, l3, out]) => {
-                let mut q = [0i8; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i8; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i8; H2];
-                l2.forward(&h1, &mut h2);
-                let mut h3 = [0i8; H3];
-                l3.forward(&h2, &mut h3);
-                out.forward_output(&h3, action);
-            }
-            Layers::Q16([l1, l2, l3, out]) => {
-                let mut q = [0i16; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i16; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i16; H2];
-                l2.forward(&h1, &mut h2);
-                let mut h3 = [0i16; H3];
-                l3.forward(&h2, &mut h3);
-                out.forward_output(&h3, action);
-            }
-            Layers::Q32([l1, l2, l3, out]) => {
-                let mut q = [0i32; OBS];
-                l1.quantize_input(&x, &mut q);
-                let mut h1 = [0i32; H1];
-                l1.forward(&q, &mut h1);
-                let mut h2 = [0i32; H2];
-                l2.forward(&h1, &mut h2);
-                let mut h3 = [0i32; H3];
-                l3.forward(&h2, &mut h3);
-                out.forward_output(&h3, action);
-            }
+            Layers::Int8(l) => fixed3::<_, OBS, H1, H2, H3, ACT>(l, &x, action),
+            Layers::Q16(l) => fixed3::<_, OBS, H1, H2, H3, ACT>(l, &x, action),
+            Layers::Q32(l) => fixed3::<_, OBS, H1, H2, H3, ACT>(l, &x, action),
         }
         self.net.scaling.apply(action);
     }
