@@ -143,3 +143,35 @@ fn channels_with_almost_no_weights_and_silent_layers_still_quantize() {
         }
     }
 }
+
+#[test]
+fn tanh_hidden_layers_and_identity_outputs_quantize_within_1_percent() {
+    // The other activations the format allows: tanh hidden layers (Q0.15 outputs in every
+    // symmetric format) and an identity output (the error relative to the observed range).
+    let mut desc = random_actor(&[8, 32, 24, 3], InitStyle::Trained, 13);
+    desc.layers[0].activation = rlfc_core::policy::Activation::Tanh;
+    desc.layers[2].activation = rlfc_core::policy::Activation::Identity;
+    let calibration = observations(&desc, 2000, 25);
+    let validation = observations(&desc, 10_000, 26);
+    let reference = LoadedPolicy::from_bytes(encode_f32(&desc).unwrap()).unwrap();
+    for format in [
+        NumberFormat::Int16,
+        NumberFormat::Int32 { weight_bits: 16 },
+        NumberFormat::Int32 { weight_bits: 12 },
+    ] {
+        let options = QuantizeOptions {
+            format,
+            ..QuantizeOptions::default()
+        };
+        let q = quantize(&desc, &calibration, &options).unwrap();
+        let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
+        let e = measure_error(&reference, &candidate, &validation).unwrap();
+        println!(
+            "{format}: max {:.3e} = {:.3} % of the observed range",
+            e.max_abs,
+            100.0 * e.max_fraction_of_range
+        );
+        assert!(e.max_fraction_of_range <= 0.01, "{format}: {e:?}");
+        assert!(e.max_abs > 0.0, "{format}: identical to f32");
+    }
+}
