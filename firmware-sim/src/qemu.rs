@@ -390,6 +390,14 @@ pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, 
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()?;
+    // Read stdout while QEMU runs, so that a full pipe can never stall the firmware.
+    let reader = child.stdout.take().map(|mut out| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = out.read_to_string(&mut text);
+            text
+        })
+    });
     let start = Instant::now();
     let status = loop {
         if let Some(status) = child.try_wait()? {
@@ -405,10 +413,7 @@ pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, 
         }
         std::thread::sleep(Duration::from_millis(5));
     };
-    let mut stdout = String::new();
-    if let Some(mut out) = child.stdout.take() {
-        out.read_to_string(&mut stdout)?;
-    }
+    let stdout = reader.and_then(|r| r.join().ok()).unwrap_or_default();
     if !status.success() {
         let mut stderr = String::new();
         if let Some(mut e) = child.stderr.take() {

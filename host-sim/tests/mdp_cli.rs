@@ -442,6 +442,21 @@ fn bad_options_of_the_policy_commands_are_one_clear_error() {
         );
     }
     assert!(!dir.path().join("q.rlfp").exists(), "nothing written");
+    // Weight bits for a format that has none.
+    fails_with(
+        &[
+            "policy",
+            "quantize",
+            &policy,
+            "--random",
+            "10",
+            "--weight-bits",
+            "10",
+            "--out",
+            &out,
+        ],
+        "--weight-bits is for --format int32 only",
+    );
     // A plant whose sizes are not the policy's.
     fails_with(
         &[

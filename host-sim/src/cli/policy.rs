@@ -91,10 +91,10 @@ pub struct QuantizeArgs {
     /// the 1 % error bound), or int8.
     #[arg(long, value_enum, default_value_t = FixedFormat::Int16)]
     pub format: FixedFormat,
-    /// int32 only: bits per weight code, 2 to 16 (MATLAB's 29-400-300-6 actor fits 200 KB of
-    /// flash with 10).
-    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u8).range(2..=16))]
-    pub weight_bits: u8,
+    /// int32 only: bits per weight code, 2 to 16 (default 16; MATLAB's 29-400-300-6 actor fits
+    /// 200 KB of flash with 10).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(2..=16))]
+    pub weight_bits: Option<u8>,
     /// int16x8 / int16 / int32: activation ranges are this times the calibration maximum.
     #[arg(long, default_value_t = 2.0)]
     pub headroom: f32,
@@ -127,14 +127,17 @@ pub enum FixedFormat {
 }
 
 impl FixedFormat {
-    /// The file's number format (`weight_bits` matters only for int32).
-    fn number_format(self, weight_bits: u8) -> NumberFormat {
-        match self {
-            Self::Int16x8 => NumberFormat::Int16x8,
-            Self::Int16 => NumberFormat::Int16,
-            Self::Int8 => NumberFormat::Int8,
-            Self::Int32 => NumberFormat::Int32 { weight_bits },
-        }
+    /// The file's number format; `--weight-bits` is for int32 only.
+    fn number_format(self, weight_bits: Option<u8>) -> anyhow::Result<NumberFormat> {
+        Ok(match (self, weight_bits) {
+            (Self::Int32, bits) => NumberFormat::Int32 {
+                weight_bits: bits.unwrap_or(16),
+            },
+            (_, Some(_)) => bail!("--weight-bits is for --format int32 only"),
+            (Self::Int16x8, None) => NumberFormat::Int16x8,
+            (Self::Int16, None) => NumberFormat::Int16,
+            (Self::Int8, None) => NumberFormat::Int8,
+        })
     }
 }
 
@@ -351,6 +354,7 @@ fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
 }
 
 fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
+    let format = args.format.number_format(args.weight_bits)?;
     let bytes =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let policy =
@@ -397,7 +401,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         (None, None, None) => None,
     };
     let options = QuantizeOptions {
-        format: args.format.number_format(args.weight_bits),
+        format,
         headroom: args.headroom,
         error_feedback: args.error_feedback,
         equalize: !args.no_equalize,
