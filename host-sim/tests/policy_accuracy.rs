@@ -4,8 +4,8 @@
 
 use rlfc_core::policy::NumberFormat;
 use rlfc_host_sim::policy::{
-    ActorDesc, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, measure_error, quantize,
-    random_actor, random_observations,
+    ActorDesc, ErrorStats, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, measure_error,
+    quantize, random_actor, random_observations,
 };
 
 /// MATLAB's actor shape with weights scaled like a trained net, actions scaled by 2.
@@ -31,6 +31,24 @@ fn observations(desc: &ActorDesc, rows: usize, seed: u64) -> Vec<f32> {
         }
     }
     obs
+}
+
+/// `desc` quantized to `format` (default options) on `calibration`, and its action error
+/// against the f32 `reference` on `validation`.
+fn quantized_error(
+    desc: &ActorDesc,
+    reference: &LoadedPolicy,
+    format: NumberFormat,
+    calibration: &[f32],
+    validation: &[f32],
+) -> ErrorStats {
+    let options = QuantizeOptions {
+        format,
+        ..QuantizeOptions::default()
+    };
+    let q = quantize(desc, calibration, &options).unwrap_or_else(|e| panic!("{format}: {e}"));
+    let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
+    measure_error(reference, &candidate, validation).unwrap()
 }
 
 #[test]
@@ -77,13 +95,7 @@ fn fixed_point_stays_within_1_percent_of_the_action_range_on_10000_observations(
         (NumberFormat::Int32 { weight_bits: 10 }, 0.01),
         (NumberFormat::Int16x8, 0.03),
     ] {
-        let options = QuantizeOptions {
-            format,
-            ..QuantizeOptions::default()
-        };
-        let q = quantize(&desc, &calibration, &options).unwrap();
-        let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
-        let e = measure_error(&reference, &candidate, &validation).unwrap();
+        let e = quantized_error(&desc, &reference, format, &calibration, &validation);
         println!(
             "{format}: {} observations, max {:.3e} mean {:.3e} = {:.3} % of the range",
             e.samples,
@@ -125,14 +137,7 @@ fn channels_with_almost_no_weights_and_silent_layers_still_quantize() {
             NumberFormat::Int16x8,
             NumberFormat::Int8,
         ] {
-            let options = QuantizeOptions {
-                format,
-                ..QuantizeOptions::default()
-            };
-            let q =
-                quantize(&desc, &calibration, &options).unwrap_or_else(|e| panic!("{format}: {e}"));
-            let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
-            let e = measure_error(&reference, &candidate, &validation).unwrap();
+            let e = quantized_error(&desc, &reference, format, &calibration, &validation);
             println!(
                 "{format}: max {:.3} % of the range",
                 100.0 * e.max_fraction_of_range
@@ -159,13 +164,7 @@ fn tanh_hidden_layers_and_identity_outputs_quantize_within_1_percent() {
         NumberFormat::Int32 { weight_bits: 16 },
         NumberFormat::Int32 { weight_bits: 12 },
     ] {
-        let options = QuantizeOptions {
-            format,
-            ..QuantizeOptions::default()
-        };
-        let q = quantize(&desc, &calibration, &options).unwrap();
-        let candidate = LoadedPolicy::from_bytes(q.bytes).unwrap();
-        let e = measure_error(&reference, &candidate, &validation).unwrap();
+        let e = quantized_error(&desc, &reference, format, &calibration, &validation);
         println!(
             "{format}: max {:.3e} = {:.3} % of the observed range",
             e.max_abs,
