@@ -35,7 +35,7 @@ fuzz_target!(|input: &[u8]| {
         return;
     };
     let need = policy.scratch_len();
-    if need.f32 > SCRATCH || need.i8 > SCRATCH || need.i16 > SCRATCH {
+    if need.f32 > SCRATCH || need.i8 > SCRATCH || need.i16 > SCRATCH || need.i32 > SCRATCH {
         return;
     }
     let (mut f, mut q, mut w, mut d) = (
