@@ -15,11 +15,8 @@ use super::dense::{ActionScaling, DenseF32, Normalization};
 use super::error::{HeaderField, NameList, PolicyError, QuantFault, Section};
 use super::le::first_non_finite;
 use super::quant::{DenseQ8, LayerQuant, MAX_BIAS, TANH_HIDDEN_OUTPUT_SCALE, TANH_OUTPUT_SCALE};
-use super::quant16::{DenseQ16, MAX_BIAS_S64, MAX_SHIFT_S64, WeightWidth};
-use super::quant32::{
-    DenseQ32, MAX_BIAS_Q32, MAX_SHIFT_Q32, MAX_WEIGHT_BITS, MIN_SHIFT_Q32, MIN_WEIGHT_BITS,
-    packed_bytes,
-};
+use super::quant16::{self, DenseQ16, WeightWidth};
+use super::quant32::{self, DenseQ32, MAX_WEIGHT_BITS, MIN_WEIGHT_BITS, packed_bytes};
 
 /// The first four bytes of every policy file.
 pub const MAGIC: [u8; 4] = *b"RLFP";
@@ -657,12 +654,8 @@ impl<'a> Policy<'a> {
                     let dense = self.dense_q32(index).ok_or(PolicyError::LayerCount {
                         found: self.layers().len() as u32,
                     })?;
-                    let bounds = ChannelBounds {
-                        bias: MAX_BIAS_Q32,
-                        shift: MIN_SHIFT_Q32..=MAX_SHIFT_Q32,
-                    };
                     check_symmetric(dense.quant(), dense.desc(), previous_output)
-                        .and_then(|()| bounds.check(dense.channels()))
+                        .and_then(|()| quant32::CHANNEL_BOUNDS.check(dense.channels()))
                         .map_err(|fault| PolicyError::Quantization { layer, fault })?;
                     let q = dense.quant();
                     previous_output = Some((q.output_scale, q.output_zero_point));
@@ -743,11 +736,7 @@ fn check_quant16(
     previous_output: Option<(f32, i32)>,
 ) -> Result<(), QuantFault> {
     check_symmetric(layer.quant(), layer.desc(), previous_output)?;
-    ChannelBounds {
-        bias: MAX_BIAS_S64,
-        shift: -31..=MAX_SHIFT_S64,
-    }
-    .check(layer.channels())
+    quant16::CHANNEL_BOUNDS.check(layer.channels())
 }
 
 /// The record of a layer with symmetric activations (int16 and int32): positive finite
@@ -772,31 +761,6 @@ fn check_symmetric(
         return Err(QuantFault::TanhScale);
     }
     Ok(())
-}
-
-/// Per-channel limits of an i64-accumulator format: `|bias| <= bias`, `multiplier >= 0`,
-/// `shift` in `shift`.
-struct ChannelBounds {
-    bias: i64,
-    shift: core::ops::RangeInclusive<i32>,
-}
-
-impl ChannelBounds {
-    fn check(&self, channels: impl Iterator<Item = (i64, i32, i32)>) -> Result<(), QuantFault> {
-        for (channel, (bias, multiplier, shift)) in channels.enumerate() {
-            let channel = channel as u32;
-            if !(-self.bias..=self.bias).contains(&bias) {
-                return Err(QuantFault::Bias { channel });
-            }
-            if multiplier < 0 {
-                return Err(QuantFault::Multiplier { channel });
-            }
-            if !self.shift.contains(&shift) {
-                return Err(QuantFault::Shift { channel });
-            }
-        }
-        Ok(())
-    }
 }
 
 /// postcard's `take_from_bytes`, with its errors mapped: an early end is

@@ -21,6 +21,7 @@
 //! the action range; int16 activations with int8 weights (`Int16x8`) bring it to about 2 %,
 //! int16 weights (`Int16`) to 0.06 % (`docs/policy-format.md`, section 7).
 
+use super::error::QuantFault;
 use super::format::{Activation, LayerDesc};
 use super::le::{i32s, i64s};
 use super::quant::{LayerQuant, tanh_q12_to_q15};
@@ -30,6 +31,46 @@ use super::quant::{LayerQuant, tanh_q12_to_q15};
 pub const MAX_BIAS_S64: i64 = 1 << 40;
 /// Largest shift accepted (the right shift `14 - shift` of [`requantize_s64`] stays >= 0).
 pub const MAX_SHIFT_S64: i32 = 14;
+/// Smallest shift accepted.
+pub const MIN_SHIFT_S64: i32 = -31;
+
+/// The per-channel limits of a layer with an i64 accumulator, as the decoder checks them and
+/// the quantizer must respect them: `|bias| <= bias`, `multiplier >= 0`, `shift` in `shift`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ChannelBounds {
+    /// Largest bias magnitude.
+    pub bias: i64,
+    /// Accepted shifts.
+    pub shift: core::ops::RangeInclusive<i32>,
+}
+
+/// The limits of the int16-activation formats.
+pub const CHANNEL_BOUNDS: ChannelBounds = ChannelBounds {
+    bias: MAX_BIAS_S64,
+    shift: MIN_SHIFT_S64..=MAX_SHIFT_S64,
+};
+
+impl ChannelBounds {
+    /// The first channel of `channels` (`(bias, multiplier, shift)`) outside the limits.
+    pub(crate) fn check(
+        &self,
+        channels: impl Iterator<Item = (i64, i32, i32)>,
+    ) -> Result<(), QuantFault> {
+        for (channel, (bias, multiplier, shift)) in channels.enumerate() {
+            let channel = channel as u32;
+            if !(-self.bias..=self.bias).contains(&bias) {
+                return Err(QuantFault::Bias { channel });
+            }
+            if multiplier < 0 {
+                return Err(QuantFault::Multiplier { channel });
+            }
+            if !self.shift.contains(&shift) {
+                return Err(QuantFault::Shift { channel });
+            }
+        }
+        Ok(())
+    }
+}
 
 /// CMSIS-NN's `REDUCE_MULTIPLIER`: a Q31 multiplier rounded to Q15.
 #[inline]
@@ -49,7 +90,7 @@ pub const fn reduce_multiplier(multiplier: i32) -> i32 {
 #[inline]
 pub fn requantize_s64(val: i64, multiplier: i32, shift: i32) -> i32 {
     let m15 = i64::from(reduce_multiplier(multiplier));
-    let right = (14 - shift.clamp(-31, MAX_SHIFT_S64)) as u32;
+    let right = (14 - shift.clamp(MIN_SHIFT_S64, MAX_SHIFT_S64)) as u32;
     let product = val.saturating_mul(m15);
     let r = (product >> right).saturating_add(1) >> 1;
     r.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32

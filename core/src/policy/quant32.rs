@@ -29,6 +29,7 @@
 use super::format::{Activation, LayerDesc};
 use super::le::{i32s, i64s};
 use super::quant::{LayerQuant, TANH_OUTPUT_SCALE, tanh_q12_to_q15};
+use super::quant16::ChannelBounds;
 
 /// Fewest weight bits a file may declare.
 pub const MIN_WEIGHT_BITS: u8 = 2;
@@ -43,6 +44,11 @@ pub const MAX_BIAS_Q32: i64 = 1 << 58;
 pub const MIN_SHIFT_Q32: i32 = -62;
 /// Largest shift accepted (the right shift `31 - shift` stays at least 1).
 pub const MAX_SHIFT_Q32: i32 = 30;
+/// The per-channel limits of the int32 format.
+pub const CHANNEL_BOUNDS: ChannelBounds = ChannelBounds {
+    bias: MAX_BIAS_Q32,
+    shift: MIN_SHIFT_Q32..=MAX_SHIFT_Q32,
+};
 
 /// `acc * multiplier * 2^(shift - 31)`, rounded half up once, saturated to i32. `shift` is
 /// clamped to `[-62, 30]`. Exact: the product is formed in i128.

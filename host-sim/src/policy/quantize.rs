@@ -37,8 +37,8 @@
 //!   Q3.12 -> Q0.15 table.
 
 use rlfc_core::policy::quant::{TANH_HIDDEN_OUTPUT_SCALE, TANH_INPUT_SCALE, TANH_OUTPUT_SCALE};
-use rlfc_core::policy::quant16::{MAX_BIAS_S64, MAX_SHIFT_S64};
-use rlfc_core::policy::quant32::{MAX_BIAS_Q32, MAX_SHIFT_Q32, MIN_SHIFT_Q32, pack_codes};
+use rlfc_core::policy::quant16::{self, ChannelBounds};
+use rlfc_core::policy::quant32::{self, pack_codes};
 use rlfc_core::policy::{Activation, LayerQuant, NumberFormat, Policy, WeightWidth};
 use serde::Serialize;
 
@@ -390,21 +390,23 @@ impl Symmetric {
         }
     }
 
-    fn max_bias(self) -> i64 {
+    /// The per-channel limits the decoder checks.
+    fn bounds(self) -> &'static ChannelBounds {
         match self {
-            Self::Q16(_) => MAX_BIAS_S64,
-            Self::Q32(_) => MAX_BIAS_Q32,
+            Self::Q16(_) => &quant16::CHANNEL_BOUNDS,
+            Self::Q32(_) => &quant32::CHANNEL_BOUNDS,
         }
+    }
+
+    fn max_bias(self) -> i64 {
+        self.bounds().bias
     }
 
     /// The requantization multiplier and shift for `ratio` (`None`: the shift is too large).
     fn multiplier(self, ratio: f64) -> Option<(i32, i32)> {
-        let (min, max) = match self {
-            Self::Q16(_) => (-31, MAX_SHIFT_S64),
-            Self::Q32(_) => (MIN_SHIFT_Q32, MAX_SHIFT_Q32),
-        };
-        let (m, s) = quantize_multiplier_down_to(ratio, min);
-        (s <= max).then_some((m, s))
+        let shifts = &self.bounds().shift;
+        let (m, s) = quantize_multiplier_down_to(ratio, *shifts.start());
+        (s <= *shifts.end()).then_some((m, s))
     }
 
     fn push_weights(self, codes: &[i32], params: &mut Vec<u8>) {
