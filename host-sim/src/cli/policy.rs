@@ -368,6 +368,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     }
     let desc = ActorDesc::from_policy(&policy)?;
     let n_obs = desc.observations();
+    let reference = LoadedPolicy::from_bytes(bytes.clone())?;
     let record = |first_seed: u64, rows: usize| -> anyhow::Result<Vec<f32>> {
         let kind = args.calib_env.context("no plant")?;
         let mut env = crate::env::make(kind)?;
@@ -382,11 +383,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
                 desc.actions()
             );
         }
-        crate::policy::LoadedPolicy::from_bytes(bytes.clone())?.record_observations(
-            env.as_mut(),
-            first_seed,
-            rows,
-        )
+        reference.record_observations(env.as_mut(), first_seed, rows)
     };
     let calib = match (&args.calib, args.random, args.calib_env) {
         (Some(path), _, _) => read_obs_csv(path, n_obs)?,
@@ -447,7 +444,6 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     print("calibration", &q.calibration_error);
     let validation_error = match validation {
         Some(obs) => {
-            let reference = LoadedPolicy::from_bytes(bytes.clone())?;
             let candidate = LoadedPolicy::from_bytes(q.bytes.clone())?;
             let e = measure_error(&reference, &candidate, &obs)?;
             print("validation", &e);
