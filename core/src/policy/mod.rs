@@ -16,6 +16,7 @@
 //!   steep trained actors and for large actors in small flash.
 //! - [`actor`]: [`Actor1`], [`Actor2`], [`Actor3`] (1 to 3 hidden layers), and the
 //!   runtime-sized [`Policy::forward_dyn`].
+//! - [`probe`]: deterministic probe observations, the same on the device and the host.
 //! - [`error`]: the error type, [`PolicyError`].
 
 pub mod actor;
@@ -23,6 +24,7 @@ pub mod dense;
 pub mod error;
 pub mod format;
 mod le;
+pub mod probe;
 pub mod quant;
 pub mod quant16;
 pub mod quant32;

@@ -17,6 +17,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::exception;
 use rlfc_core::control::{Clock, Serial};
 use rlfc_core::firmware::{Board, Firmware};
+use rlfc_core::policy::{Policy, PolicyError};
 
 /// Processor clock of the mps2-an386 (and SysTick's, with the processor as its source).
 pub const CPU_HZ: u32 = 25_000_000;
@@ -87,6 +88,23 @@ fn paint_stack() {
         // it yet.
         unsafe { (at as *mut u32).write_volatile(STACK_PAINT) };
         at += 4;
+    }
+}
+
+/// The actor of the policy in flash: every check of the file, CRC included, then `new` (the
+/// typed actor's constructor, which checks the compiled sizes). A damaged policy or one of
+/// other sizes stops the firmware with a panic that says which.
+pub fn boot_actor<A>(
+    bytes: &'static [u8],
+    new: impl FnOnce(&Policy<'static>) -> Result<A, PolicyError>,
+) -> A {
+    let policy = match Policy::decode(bytes) {
+        Ok(p) => p,
+        Err(_) => panic!("the policy in flash is damaged"),
+    };
+    match new(&policy) {
+        Ok(a) => a,
+        Err(_) => panic!("the policy does not match the compiled sizes"),
     }
 }
 

@@ -5,7 +5,6 @@
 
 use rlfc_core::control::Controller;
 use rlfc_core::firmware::ControlFirmware;
-use rlfc_core::policy::Policy;
 
 mod policy {
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
@@ -24,13 +23,6 @@ impl Controller<OBS, ACT> for Net {
 #[cortex_m_rt::entry]
 fn main() -> ! {
     // Every check of the file, CRC included, once at boot.
-    let policy = match Policy::decode(&POLICY) {
-        Ok(p) => p,
-        Err(_) => panic!("the policy in flash is damaged"),
-    };
-    let actor = match Actor::new(&policy) {
-        Ok(a) => a,
-        Err(_) => panic!("the policy does not match the compiled sizes"),
-    };
+    let actor = rlfc_qemu::boot_actor(&POLICY, Actor::new);
     rlfc_qemu::run(ControlFirmware::<_, OBS, ACT>::new(Net(actor), FIXED_POINT))
 }

@@ -1,6 +1,6 @@
 //! The inference firmware: the smallest image that runs the policy embedded in flash at build
 //! time (`RLFC_POLICY`). It decodes the policy in place (every check, CRC included), computes
-//! the actions of [`SAMPLES`] pseudo-random observations, prints each action's f32 bits over
+//! the actions of [`SAMPLES`] probe observations (`rlfc_core::policy::probe`), prints each action's f32 bits over
 //! semihosting, then the clock ticks of the slowest forward pass (SysTick) and the stack
 //! peak, and exits. No link, no control loop: its flash is the
 //! policy plus what inference needs (`rlfc_firmware_sim::run_inference` runs it and compares
@@ -10,7 +10,7 @@
 
 use cortex_m_semihosting::{debug, hprint, hprintln};
 use rlfc_core::control::Clock;
-use rlfc_core::policy::Policy;
+use rlfc_core::policy::probe::{PROBE_SEED, next_probe};
 
 mod policy {
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
@@ -20,33 +20,15 @@ use policy::{ACT, Actor, FIXED_POINT, OBS, POLICY};
 /// Observations computed.
 const SAMPLES: u32 = 16;
 
-/// The observation generator the host reproduces: xorshift32 from `0x2545_F491`, each value
-/// `(x >> 8) * 2^-22 - 2`, uniform in `[-2, 2)` and exact in f32.
-fn next(state: &mut u32) -> f32 {
-    let mut x = *state;
-    x ^= x << 13;
-    x ^= x >> 17;
-    x ^= x << 5;
-    *state = x;
-    (x >> 8) as f32 * (1.0 / 4_194_304.0) - 2.0
-}
-
 #[cortex_m_rt::entry]
 fn main() -> ! {
     let clock = rlfc_qemu::Qemu::take();
-    let policy = match Policy::decode(&POLICY) {
-        Ok(p) => p,
-        Err(_) => panic!("the policy in flash is damaged"),
-    };
-    let actor = match Actor::new(&policy) {
-        Ok(a) => a,
-        Err(_) => panic!("the policy does not match the compiled sizes"),
-    };
-    let mut state = 0x2545_F491u32;
+    let actor = rlfc_qemu::boot_actor(&POLICY, Actor::new);
+    let mut state = PROBE_SEED;
     let (mut obs, mut action) = ([0.0f32; OBS], [0.0f32; ACT]);
     let mut worst = 0;
     for _ in 0..SAMPLES {
-        obs.iter_mut().for_each(|o| *o = next(&mut state));
+        obs.iter_mut().for_each(|o| *o = next_probe(&mut state));
         let start = clock.now();
         actor.forward(&obs, &mut action);
         worst = worst.max(clock.now() - start);
