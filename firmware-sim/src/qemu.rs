@@ -13,6 +13,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
+use rlfc_core::policy::probe;
 use serde::Serialize;
 
 use crate::device::{Device, DeviceError};
@@ -181,6 +182,20 @@ impl Default for QemuOptions {
     }
 }
 
+/// QEMU on `elf`: the board, no display or monitor, `-icount`; the caller adds the
+/// semihosting and serial wiring.
+fn qemu_command(elf: &Path, options: &QemuOptions) -> Command {
+    let mut command = Command::new(&options.program);
+    command
+        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nodefaults"])
+        .args(["-display", "none", "-monitor", "none"])
+        .arg("-icount")
+        .arg(format!("shift={}", options.icount_shift))
+        .arg("-kernel")
+        .arg(elf);
+    command
+}
+
 /// Whether `qemu-system-arm` can be run here.
 pub fn qemu_available(options: &QemuOptions) -> bool {
     Command::new(&options.program)
@@ -207,11 +222,7 @@ impl QemuDevice {
     /// Starts QEMU on `elf`.
     pub fn spawn(elf: &Path, options: &QemuOptions) -> Result<Self, DeviceError> {
         let semihosting = tempfile::NamedTempFile::new()?;
-        let mut child = Command::new(&options.program)
-            .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nodefaults"])
-            .args(["-display", "none", "-monitor", "none"])
-            .arg("-icount")
-            .arg(format!("shift={}", options.icount_shift))
+        let mut child = qemu_command(elf, options)
             .arg("-chardev")
             .arg(format!(
                 "file,id=semi,path={}",
@@ -227,8 +238,6 @@ impl QemuDevice {
                 "-serial",
                 "chardev:uart",
             ])
-            .arg("-kernel")
-            .arg(elf)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -348,17 +357,12 @@ impl Drop for QemuDevice {
 pub const INFERENCE_SAMPLES: usize = 16;
 
 /// The observations the inference firmware (firmware-sim/qemu/src/bin/infer.rs) feeds its
-/// actor: xorshift32 from `0x2545_F491`, each value `(x >> 8) * 2^-22 - 2` (exact in f32),
-/// `obs` per row, [`INFERENCE_SAMPLES`] rows.
+/// actor: the probe sequence of `rlfc_core::policy::probe`, `obs` per row,
+/// [`INFERENCE_SAMPLES`] rows.
 pub fn inference_observations(obs: usize) -> Vec<f32> {
-    let mut x = 0x2545_F491u32;
+    let mut state = probe::PROBE_SEED;
     (0..obs * INFERENCE_SAMPLES)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            (x >> 8) as f32 * (1.0 / 4_194_304.0) - 2.0
-        })
+        .map(|_| probe::next_probe(&mut state))
         .collect()
 }
 
@@ -378,14 +382,8 @@ pub struct InferenceRun {
 /// Runs the inference image `elf` under QEMU to its exit and reads what it printed.
 pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, DeviceError> {
     let exited = |status: String, stderr: String| DeviceError::Exited { status, stderr };
-    let mut child = Command::new(&options.program)
-        .args(["-machine", "mps2-an386", "-cpu", "cortex-m4", "-nodefaults"])
-        .args(["-display", "none", "-monitor", "none"])
-        .arg("-icount")
-        .arg(format!("shift={}", options.icount_shift))
+    let mut child = qemu_command(elf, options)
         .args(["-semihosting-config", "enable=on,target=native"])
-        .arg("-kernel")
-        .arg(elf)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
