@@ -134,12 +134,13 @@ fn main() -> anyhow::Result<()> {
                     .unwrap_or_default()
             })
             .collect();
-        let max_error = |r: &Rounding| {
+        // The largest action change of `net` with rounding `r` against the exact actor.
+        let max_error_of = |net: &ActorDesc, r: &Rounding| {
             validation
                 .chunks_exact(n_obs)
                 .zip(&exact)
                 .map(|(o, a)| {
-                    let b = forward(&desc, &affine, o, r).pop().unwrap_or_default();
+                    let b = forward(net, &affine, o, r).pop().unwrap_or_default();
                     a.iter()
                         .zip(&b)
                         .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
@@ -147,6 +148,7 @@ fn main() -> anyhow::Result<()> {
                 .fold(0.0f32, f32::max)
                 / 2.0
         };
+        let max_error = |r: &Rounding| max_error_of(&desc, r);
         println!(
             "{algorithm} ({} held-out observations; max action change, % of the range):",
             validation.len() / n_obs
@@ -174,20 +176,7 @@ fn main() -> anyhow::Result<()> {
         // The weights alone (activations in f32): every layer's rows rounded symmetrically per
         // output channel to `bits`-bit codes.
         for bits in [16u32, 12, 10, 8] {
-            let rounded = round_weights(&desc, bits);
-            let e = validation
-                .chunks_exact(n_obs)
-                .zip(&exact)
-                .map(|(o, a)| {
-                    let b = forward(&rounded, &affine, o, &Rounding::None)
-                        .pop()
-                        .unwrap_or_default();
-                    a.iter()
-                        .zip(&b)
-                        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()))
-                })
-                .fold(0.0f32, f32::max)
-                / 2.0;
+            let e = max_error_of(&round_weights(&desc, bits), &Rounding::None);
             println!(
                 "  {:<28} {bits:>2} bits per channel: {:.3} %",
                 "weights (all layers)",
