@@ -232,10 +232,11 @@ fn deliver(
             Fate::Dropped => continue,
         };
         for &b in &reply {
-            if let Some(Ok(Message::MdpAction(a))) = decoder.push(b) {
-                if a.seq == k && a.transition == Some(message.transition) {
-                    return Ok(a.action);
-                }
+            if let Some(Ok(Message::MdpAction(a))) = decoder.push(b)
+                && a.seq == k
+                && a.transition == Some(message.transition)
+            {
+                return Ok(a.action);
             }
         }
     }

@@ -504,10 +504,11 @@ fn decode_action(
 ) -> Option<Vec<f32>> {
     let mut found = None;
     for &b in frame {
-        if let Some(Ok(Message::Action(a))) = decoder.push(b) {
-            if a.seq == seq && a.values.len() == act_dim {
-                found = Some(a.values.to_vec());
-            }
+        if let Some(Ok(Message::Action(a))) = decoder.push(b)
+            && a.seq == seq
+            && a.values.len() == act_dim
+        {
+            found = Some(a.values.to_vec());
         }
     }
     found

@@ -172,11 +172,11 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
     /// Learns from `s` and returns the action to answer, or `None` for a state the agent
     /// refuses (an index out of range, a non-finite reward).
     fn learn(&mut self, s: &MdpState) -> Option<u8> {
-        if let Some((t, action)) = self.answered {
-            if t == s.transition {
-                self.stats.repeats = self.stats.repeats.saturating_add(1);
-                return Some(action);
-            }
+        if let Some((t, action)) = self.answered
+            && t == s.transition
+        {
+            self.stats.repeats = self.stats.repeats.saturating_add(1);
+            return Some(action);
         }
         let state = usize::from(s.state);
         let follows = self

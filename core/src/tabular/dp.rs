@@ -254,13 +254,12 @@ where
                 }
             }
         }
-        if need_termination {
-            if let Some(state) = self
+        if need_termination
+            && let Some(state) = self
                 .active_states()
                 .find(|&s| level.get(s) == Some(&usize::MAX))
-            {
-                return Err(MdpError::DpNoTermination { state });
-            }
+        {
+            return Err(MdpError::DpNoTermination { state });
         }
         Ok(())
     }

@@ -84,10 +84,10 @@ where
 
     /// Chooses how episodes start. A fixed start must be a start state.
     pub fn with_reset(mut self, mode: ResetMode) -> Result<Self, MdpError> {
-        if let ResetMode::Fixed(s) = mode {
-            if !self.mdp.is_start_state(s) {
-                return Err(MdpError::BadStartState { state: s });
-            }
+        if let ResetMode::Fixed(s) = mode
+            && !self.mdp.is_start_state(s)
+        {
+            return Err(MdpError::BadStartState { state: s });
         }
         self.reset_mode = mode;
         Ok(self)

@@ -150,7 +150,7 @@ where
                 terminated: e.terminated,
                 epsilon: e.epsilon,
             });
-            if e.episode % 100 == 0 {
+            if e.episode.is_multiple_of(100) {
                 progress.update(
                     u64::from(e.episode),
                     format!("average reward {:.2}", e.average_reward),

@@ -595,7 +595,7 @@ fn int8_params(
 }
 
 fn check_rows(obs: &[f32], n_obs: usize) -> Result<(), PolicyBuildError> {
-    if n_obs == 0 || obs.len() % n_obs != 0 {
+    if n_obs == 0 || !obs.len().is_multiple_of(n_obs) {
         return Err(PolicyBuildError::ObservationLength {
             row: obs.len() / n_obs.max(1),
             expected: n_obs,

@@ -104,7 +104,7 @@ impl LoadedPolicy {
     pub fn forward_batch(&self, obs: &[f32]) -> Result<Vec<f32>, PolicyBuildError> {
         let policy = self.policy()?;
         let mut buffers = Buffers::new(&policy);
-        if obs.len() % self.observations != 0 {
+        if !obs.len().is_multiple_of(self.observations) {
             return Err(PolicyBuildError::ObservationLength {
                 row: obs.len() / self.observations,
                 expected: self.observations,
