@@ -100,5 +100,48 @@ fn candidates(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, candidates);
+/// The three products of a 400-300 layer's training step, each in the transposition the
+/// network uses, in f32 (`gemm`) and with bf16 operands on the AMX tile unit.
+fn precisions(c: &mut Criterion) {
+    let mut group = c.benchmark_group("precision");
+    // (name, op_a, op_b, m, k, n)
+    let shapes = [
+        ("forward b256 400->300", Op::N, Op::N, 256, 400, 300),
+        (
+            "weight gradient 400x300 over b256",
+            Op::T,
+            Op::N,
+            400,
+            256,
+            300,
+        ),
+        ("input gradient b256 300->400", Op::N, Op::T, 256, 300, 400),
+    ];
+    for (name, op_a, op_b, m, k, n) in shapes {
+        let (a, b) = (data(m * k, 1), data(k * n, 2));
+        let lda = if op_a == Op::N { k } else { m };
+        let ldb = if op_b == Op::N { n } else { k };
+        let mut out = vec![0.0f32; m * n];
+        group.throughput(Throughput::Elements((2 * m * k * n) as u64));
+        group.bench_function(format!("f32 {name}"), |bench| {
+            bench.iter(|| {
+                matmul(op_a, op_b, m, k, n, &a, lda, &b, ldb, &mut out, n, false);
+                black_box(out[0])
+            })
+        });
+        if rlfc_host_sim::nn::amx::available() {
+            group.bench_function(format!("bf16 {name}"), |bench| {
+                bench.iter(|| {
+                    rlfc_host_sim::nn::amx::matmul_bf16(
+                        op_a, op_b, m, k, n, &a, lda, &b, ldb, &mut out, n, false,
+                    );
+                    black_box(out[0])
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, candidates, precisions);
 criterion_main!(benches);

@@ -164,3 +164,75 @@ fn matlab_topology_has_separate_observation_and_action_paths() {
         (6, 1, true)
     );
 }
+
+/// With bf16 products (the AMX tile unit) the passes compute the f32 ones within bf16's
+/// rounding (8 bits: 2^-9 relative per operand): both critic topologies and the actor, at widths
+/// and a batch that send the hidden-to-hidden products to the tile unit. On a CPU without it, the option is refused by
+/// name instead.
+#[test]
+fn bf16_products_give_the_f32_outputs_and_gradients_within_bf16_rounding() {
+    use rlfc_host_sim::nn::amx;
+    use rlfc_host_sim::nn::gemm::Precision;
+    let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
+    o.precision = Precision::Bf16;
+    if !amx::available() {
+        let err = o.validate().unwrap_err();
+        assert!(err.contains("bf16") && err.contains("AMX"), "{err}");
+        eprintln!("no AMX-BF16 here: checked that bf16 is refused ({err})");
+        return;
+    }
+    assert_eq!(o.validate(), Ok(()));
+    o.actor_hidden = vec![96, 64];
+    o.critic_hidden = vec![96, 64];
+    let batch = 48;
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+    for topology in [CriticTopology::Concat, CriticTopology::Matlab] {
+        o.critic_topology = topology;
+        for mut spec in [critic_spec(&o, 5, 2), actor_spec(&o, 5, 2)] {
+            // Smooth hidden units: a ReLU near its kink would flip on any rounding at all and
+            // hide what the products do.
+            spec.hidden_activation = Activation::Tanh;
+            let net = Mlp::new(&spec, Init::Torch, &mut rng);
+            let side_n = spec.side.map_or(0, |s| s.inputs);
+            let x: Vec<f32> = (0..batch * 5).map(|_| uniform(&mut rng)).collect();
+            let s: Vec<f32> = (0..batch * side_n).map(|_| uniform(&mut rng)).collect();
+            let c: Vec<f32> = (0..batch * spec.outputs)
+                .map(|_| uniform(&mut rng))
+                .collect();
+            let pass = |precision: Precision| {
+                let mut tape = net.tape(batch).with_precision(precision);
+                let y = net.forward(&x, &s, batch, &mut tape).to_vec();
+                let mut grads = vec![0.0; net.params.len()];
+                let mut d_side = vec![0.0; batch * side_n];
+                net.backward(
+                    &mut tape,
+                    &c,
+                    Some(&mut grads),
+                    spec.side.map(|_| d_side.as_mut_slice()),
+                );
+                (y, grads, d_side)
+            };
+            let (f, b) = (pass(Precision::F32), pass(Precision::Bf16));
+            // Relative error of a whole vector (2-norm): bf16 keeps 8 bits, 2^-9 per operand.
+            let rel = |a: &[f32], b: &[f32]| {
+                let d: f64 = a
+                    .iter()
+                    .zip(b)
+                    .map(|(a, b)| (*a as f64 - *b as f64).powi(2))
+                    .sum();
+                let n: f64 = a.iter().map(|a| (*a as f64).powi(2)).sum();
+                (d / n.max(1e-30)).sqrt()
+            };
+            let (ey, eg, es) = (rel(&f.0, &b.0), rel(&f.1, &b.1), rel(&f.2, &b.2));
+            assert!(
+                ey < 1e-2 && eg < 1e-2 && (side_n == 0 || es < 1e-2),
+                "{topology:?} outputs {side_n}: {ey:.2e} {eg:.2e} {es:.2e}"
+            );
+            // ... and they do differ: the products did run in bf16.
+            assert!(
+                ey > 1e-6 && eg > 1e-6,
+                "{topology:?}: bf16 gave the f32 bits"
+            );
+        }
+    }
+}

@@ -175,6 +175,61 @@ fn td3_learns_pendulum_on_a_small_budget() {
     );
 }
 
+/// The same run with bf16 products on the AMX tile unit (`--precision bf16`) learns as well, and
+/// is as reproducible: two runs with one seed give the same bytes. On a CPU without the tile
+/// unit the option is refused by name instead.
+#[test]
+fn td3_with_bf16_products_learns_pendulum_and_repeats_itself() {
+    use rlfc_host_sim::nn::amx;
+    use rlfc_host_sim::nn::gemm::Precision;
+    let tmp = tempfile::tempdir().unwrap();
+    let mut config = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    config.agent.precision = Precision::Bf16;
+    config.train.max_episodes = 40;
+    config.train.seed = 1;
+    if !amx::available() {
+        let mut env = Pendulum::new();
+        let err = train::run(
+            &config,
+            &mut env,
+            &tmp.path().join("x"),
+            Start::Fresh,
+            1,
+            &mut Progress::hidden(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("bf16") && err.contains("AMX"), "{err}");
+        eprintln!("no AMX-BF16 here: checked that bf16 is refused ({err})");
+        return;
+    }
+    let dir = tmp.path().join("run");
+    run(&config, &dir, Start::Fresh);
+    let (_, mut agent) = load_agent(&dir.join("agent.bin")).unwrap();
+    assert_eq!(agent.options().precision, Precision::Bf16);
+    let mut env = Pendulum::new();
+    let eval = evaluate(&mut agent, &mut env, &eval_seeds(10), 0).unwrap();
+    assert!(
+        eval.mean_return > -400.0,
+        "greedy return {:.1} on 10 seeds: {:?}",
+        eval.mean_return,
+        eval.returns
+    );
+    let mut short = config.clone();
+    short.train.max_episodes = 3;
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    run(&short, &a, Start::Fresh);
+    run(&short, &b, Start::Fresh);
+    for file in ["episodes.csv", "agent.bin"] {
+        assert!(same(&a.join(file), &b.join(file)), "{file} differs");
+    }
+    // ... and differ from the f32 run: the products did run in bf16.
+    short.agent.precision = Precision::F32;
+    let c = tmp.path().join("c");
+    run(&short, &c, Start::Fresh);
+    assert!(!same(&a.join("episodes.csv"), &c.join("episodes.csv")));
+}
+
 #[test]
 fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
     let tmp = tempfile::tempdir().unwrap();
@@ -224,4 +279,47 @@ fn the_loop_trains_the_biped_with_the_matlab_preset() {
         (policy.observations(), policy.actions()),
         (spec.obs_dim(), spec.act_dim())
     );
+}
+
+/// Run files of format 1 (written before `precision` existed: `RLFCAGT1`, `RLFCRES1`) still load,
+/// as f32 runs with the same networks. The test makes them from format-2 files by dropping the
+/// precision byte, the last of the options, which come after the plant, algorithm and preset.
+#[test]
+fn run_files_of_format_1_still_load_as_f32_runs() {
+    use rlfc_host_sim::nn::gemm::Precision;
+    use rlfc_host_sim::train::load_resume;
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tiny(Algorithm::Td3, 2);
+    let dir = tmp.path().join("run");
+    run(&config, &dir, Start::Fresh);
+    let head = postcard::to_allocvec(&(config.env, config.algorithm, config.preset, &config.agent))
+        .unwrap();
+    let at = 8 + head.len() - 1;
+    let downgrade = |path: &Path, magic: &[u8; 8]| {
+        let bytes = read(path);
+        assert_eq!(bytes[at], 0, "the precision byte (f32)");
+        let mut old = magic.to_vec();
+        old.extend(&bytes[8..at]);
+        old.extend(&bytes[at + 1..]);
+        let out = tmp.path().join(format!(
+            "old-{}",
+            path.file_name().unwrap().to_string_lossy()
+        ));
+        std::fs::write(&out, old).unwrap();
+        out
+    };
+    let new_agent = dir.join("agent.bin");
+    assert!(read(&new_agent).starts_with(b"RLFCAGT2"));
+    let (file, agent) = load_agent(&new_agent).unwrap();
+    let (old_file, old_agent) = load_agent(&downgrade(&new_agent, b"RLFCAGT1")).unwrap();
+    assert_eq!(old_file.config, file.config);
+    assert_eq!(old_agent.state(), agent.state());
+    assert_eq!(old_agent.options().precision, Precision::F32);
+    let state = dir.join("resume").join("state.bin");
+    let (new, old) = (
+        load_resume(&state).unwrap(),
+        load_resume(&downgrade(&state, b"RLFCRES1")).unwrap(),
+    );
+    assert_eq!(old.config, new.config);
+    assert_eq!(old.total_steps, new.total_steps);
 }

@@ -4,7 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{AdamOptions, Init};
+use crate::nn::gemm::Precision;
+use crate::nn::{AdamOptions, Init, amx};
 use crate::noise::NoiseOptions;
 
 /// The algorithm a set of options configures.
@@ -129,6 +130,34 @@ pub struct Td3Options {
     pub critic_loss: CriticLoss,
     /// Which critic value the actor ascends.
     pub actor_objective: ActorObjective,
+    /// Arithmetic of the large training products: f32, or bf16 operands with f32 sums on the
+    /// AMX tile unit (PyTorch's `autocast(dtype=torch.bfloat16)` on such CPUs; neither MATLAB
+    /// nor SB3 has it). Acting and exported policies are f32 either way. Absent from run files
+    /// written before it existed: f32.
+    #[serde(default, deserialize_with = "precision_or_format_1")]
+    pub precision: Precision,
+}
+
+thread_local! {
+    static FORMAT_1: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `decode` on a run file of format 1 (before `precision` existed): its options carry no
+/// precision field, and read as f32.
+pub(crate) fn format_1<T>(decode: impl FnOnce() -> T) -> T {
+    FORMAT_1.set(true);
+    let out = decode();
+    FORMAT_1.set(false);
+    out
+}
+
+/// `precision` as stored, or f32 without reading anything inside [`format_1`].
+fn precision_or_format_1<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Precision, D::Error> {
+    if FORMAT_1.get() {
+        Ok(Precision::F32)
+    } else {
+        Precision::deserialize(d)
+    }
 }
 
 impl Td3Options {
@@ -169,6 +198,7 @@ impl Td3Options {
                     critic_optimizer: adam(2e-4),
                     critic_loss: CriticLoss::HalfMse,
                     actor_objective: ActorObjective::MinCritic,
+                    precision: Precision::F32,
                 }
             }
             Preset::Sb3 | Preset::Zoo => Self {
@@ -195,6 +225,7 @@ impl Td3Options {
                 critic_optimizer: sb3_adam,
                 critic_loss: CriticLoss::Mse,
                 actor_objective: ActorObjective::FirstCritic,
+                precision: Precision::F32,
             },
             Preset::Rltools => Self {
                 algorithm,
@@ -216,6 +247,7 @@ impl Td3Options {
                 critic_optimizer: sb3_adam,
                 critic_loss: CriticLoss::Mse,
                 actor_objective: ActorObjective::FirstCritic,
+                precision: Precision::F32,
             },
         };
         if !td3 {
@@ -268,6 +300,14 @@ impl Td3Options {
                 "the matlab critic topology takes two hidden widths [h1, h2], got {:?}",
                 self.critic_hidden
             ));
+        }
+        if self.precision == Precision::Bf16 && !amx::available() {
+            return Err(
+                "precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16 (Intel Xeon \
+                        Sapphire Rapids or later) and a Linux that grants the tile registers; \
+                        this machine has not: use precision f32"
+                    .into(),
+            );
         }
         if self.actor_hidden.contains(&0) || self.critic_hidden.contains(&0) {
             return Err("hidden widths must be positive".into());

@@ -9,6 +9,7 @@ use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::options::{ActorObjective, CriticLoss, CriticTopology, Td3Options};
+use crate::nn::gemm::Precision;
 use crate::nn::{Activation, Adam, Mlp, MlpSpec, SideSpec, Tape};
 use crate::noise::smoothing;
 use crate::replay::{Batch, ReplayBuffer};
@@ -127,10 +128,10 @@ pub fn critic_spec(options: &Td3Options, obs_dim: usize, act_dim: usize) -> MlpS
 }
 
 impl CriticWork {
-    fn new(net: &Mlp, batch: usize) -> Self {
+    fn new(net: &Mlp, batch: usize, precision: Precision) -> Self {
         Self {
-            tape: net.tape(batch),
-            target_tape: net.tape(batch),
+            tape: net.tape(batch).with_precision(precision),
+            target_tape: net.tape(batch).with_precision(precision),
             one: net.tape(1),
             grads: vec![0.0; net.params.len()],
             q_next: vec![0.0; batch],
@@ -173,10 +174,11 @@ impl Td3 {
         state: Td3State,
     ) -> Self {
         let b = options.mini_batch_size;
+        let p = options.precision;
         let work = Work {
             batch: Batch::new(b, obs_dim, act_dim),
-            actor_tape: state.actor.tape(b),
-            actor_target_tape: state.actor.tape(b),
+            actor_tape: state.actor.tape(b).with_precision(p),
+            actor_target_tape: state.actor.tape(b).with_precision(p),
             actor_one: state.actor.tape(1),
             actor_grads: vec![0.0; state.actor.params.len()],
             next_action: vec![0.0; b * act_dim],
@@ -189,7 +191,7 @@ impl Td3 {
             critics: state
                 .critics
                 .iter()
-                .map(|c| CriticWork::new(&c.net, b))
+                .map(|c| CriticWork::new(&c.net, b, p))
                 .collect(),
         };
         Self {
@@ -339,7 +341,7 @@ impl Td3 {
 
         // Delayed policy update: every `policy_update_frequency` critic updates, ascend
         // Q(s, pi(s)): actor loss = -mean Q_1(s, pi(s)) (or -mean min_k Q_k).
-        if st.updates % o.policy_update_frequency as u64 == 0 {
+        if st.updates.is_multiple_of(o.policy_update_frequency as u64) {
             let a_pi = st.actor.forward(&batch.obs, &[], n, actor_tape);
             let n_used = match o.actor_objective {
                 ActorObjective::FirstCritic => 1,
@@ -401,7 +403,7 @@ impl Td3 {
 
         // Delayed target update: every `target_update_frequency` critic updates, Polyak-average
         // every target toward its network.
-        if st.updates % o.target_update_frequency as u64 == 0 {
+        if st.updates.is_multiple_of(o.target_update_frequency as u64) {
             let tau = o.target_smooth_factor;
             st.actor_target.polyak_from(&st.actor, tau);
             for c in st.critics.iter_mut() {

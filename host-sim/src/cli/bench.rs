@@ -22,7 +22,8 @@ use serde::Serialize;
 use crate::agent::{Algorithm, Preset, Td3, Td3Options};
 use crate::env::pendulum::Pendulum;
 use crate::env::{Env, EnvKind};
-use crate::nn::gemm::{Op, matmul};
+use crate::nn::amx;
+use crate::nn::gemm::{Op, Precision, matmul};
 use crate::noise::Noise;
 use crate::progress::Progress;
 use crate::replay::ReplayBuffer;
@@ -54,6 +55,9 @@ pub struct BenchArgs {
     /// Seconds per rate measurement.
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
+    /// Arithmetic of the large training products to measure (f32 and/or bf16; bf16 needs AMX).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "f32")]
+    pub precision: Vec<Precision>,
     /// Repetitions of the RLtools run (the median is reported).
     #[arg(long, default_value_t = 5)]
     pub repeats: usize,
@@ -170,15 +174,20 @@ fn training_rate(options: &Td3Options, threads: usize, seconds: f64) -> anyhow::
     Ok(n as f64 / t0.elapsed().as_secs_f64())
 }
 
-/// GFLOP/s of one large single-threaded product (`n x n` by `n x n`): the GEMM's peak here.
-pub fn gemm_peak(n: usize, seconds: f64) -> f64 {
+/// GFLOP/s of one large single-threaded product (`n x n` by `n x n`): the GEMM's peak here
+/// (with `Precision::Bf16`: the AMX tile unit's, packing included).
+pub fn gemm_peak(n: usize, seconds: f64, precision: Precision) -> f64 {
     let a: Vec<f32> = (0..n * n).map(|i| (i % 7) as f32 * 0.1).collect();
     let b = a.clone();
     let mut c = vec![0.0f32; n * n];
-    matmul(Op::N, Op::N, n, n, n, &a, n, &b, n, &mut c, n, false);
+    let product = |c: &mut [f32]| match precision {
+        Precision::F32 => matmul(Op::N, Op::N, n, n, n, &a, n, &b, n, c, n, false),
+        Precision::Bf16 => amx::matmul_bf16(Op::N, Op::N, n, n, n, &a, n, &b, n, c, n, false),
+    };
+    product(&mut c);
     let (t0, mut k) = (Instant::now(), 0u64);
     while t0.elapsed().as_secs_f64() < seconds {
-        matmul(Op::N, Op::N, n, n, n, &a, n, &b, n, &mut c, n, false);
+        product(&mut c);
         k += 1;
     }
     k as f64 * 2.0 * (n * n * n) as f64 / t0.elapsed().as_secs_f64() / 1e9
@@ -225,6 +234,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.seconds.is_nan() || args.seconds <= 0.0 || args.repeats == 0 {
         anyhow::bail!("--seconds must be positive and --repeats at least 1");
     }
+    if args.precision.contains(&Precision::Bf16) && !amx::available() {
+        anyhow::bail!(
+            "--precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16; this one has none"
+        );
+    }
     if cfg!(debug_assertions) {
         eprintln!("warning: a debug build; measure with `cargo run --release -- bench`");
     }
@@ -252,72 +266,102 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     record(
         "gemm peak (1024^3)".into(),
         1,
-        gemm_peak(1024, args.seconds),
+        gemm_peak(1024, args.seconds, Precision::F32),
         "GFLOP/s",
     );
+    if args.precision.contains(&Precision::Bf16) {
+        record(
+            "amx bf16 peak (1024^3)".into(),
+            1,
+            gemm_peak(1024, args.seconds, Precision::Bf16),
+            "GFLOP/s",
+        );
+    }
     for config in configs {
         for &threads in &args.threads {
-            match config {
-                BenchConfig::Sb3_400_300 | BenchConfig::Sb3_64_64 | BenchConfig::MatlabBiped => {
-                    let (name, options, dims) = match config {
-                        BenchConfig::Sb3_400_300 => (
-                            "sb3-400-300",
-                            Td3Options::preset(Preset::Sb3, Algorithm::Td3),
-                            (3, 1),
-                        ),
-                        BenchConfig::Sb3_64_64 => {
-                            let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
-                            o.actor_hidden = vec![64, 64];
-                            o.critic_hidden = vec![64, 64];
-                            o.mini_batch_size = 128;
-                            ("sb3-64-64", o, (3, 1))
-                        }
-                        _ => (
-                            "matlab-biped",
-                            Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3),
-                            (29, 6),
-                        ),
-                    };
-                    let (ups, gflops) =
-                        update_rate(&options, dims.0, dims.1, threads, args.seconds)?;
-                    record(format!("{name} updates"), threads, ups, "updates/s");
-                    record(
-                        format!("{name} update arithmetic"),
-                        threads,
-                        gflops,
-                        "GFLOP/s",
-                    );
-                    if dims == (3, 1) {
-                        let tps = training_rate(&options, threads, args.seconds)?;
-                        record(format!("{name} training steps"), threads, tps, "steps/s");
-                    }
+            for &precision in &args.precision {
+                // The RLtools run is one f32 configuration (its 64-wide layers are f32 either way).
+                if config == BenchConfig::Rltools && precision != Precision::F32 {
+                    continue;
                 }
-                BenchConfig::Rltools => {
-                    let (mut loops, mut walls, mut returns) = (Vec::new(), Vec::new(), Vec::new());
-                    for seed in 0..args.repeats as u64 {
-                        let (lp, wall, ret) = rltools_run(seed, threads)?;
-                        loops.push(lp);
-                        walls.push(wall);
-                        returns.push(ret);
+                let suffix = match precision {
+                    Precision::F32 => "",
+                    Precision::Bf16 => " bf16",
+                };
+                match config {
+                    BenchConfig::Sb3_400_300
+                    | BenchConfig::Sb3_64_64
+                    | BenchConfig::MatlabBiped => {
+                        let (name, options, dims) = match config {
+                            BenchConfig::Sb3_400_300 => (
+                                "sb3-400-300",
+                                Td3Options::preset(Preset::Sb3, Algorithm::Td3),
+                                (3, 1),
+                            ),
+                            BenchConfig::Sb3_64_64 => {
+                                let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
+                                o.actor_hidden = vec![64, 64];
+                                o.critic_hidden = vec![64, 64];
+                                o.mini_batch_size = 128;
+                                ("sb3-64-64", o, (3, 1))
+                            }
+                            _ => (
+                                "matlab-biped",
+                                Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3),
+                                (29, 6),
+                            ),
+                        };
+                        let options = Td3Options {
+                            precision,
+                            ..options
+                        };
+                        let (ups, gflops) =
+                            update_rate(&options, dims.0, dims.1, threads, args.seconds)?;
+                        record(format!("{name}{suffix} updates"), threads, ups, "updates/s");
+                        record(
+                            format!("{name}{suffix} update arithmetic"),
+                            threads,
+                            gflops,
+                            "GFLOP/s",
+                        );
+                        if dims == (3, 1) {
+                            let tps = training_rate(&options, threads, args.seconds)?;
+                            record(
+                                format!("{name}{suffix} training steps"),
+                                threads,
+                                tps,
+                                "steps/s",
+                            );
+                        }
                     }
-                    record(
-                        "rltools 10,000-step run, median loop time".into(),
-                        threads,
-                        median(loops),
-                        "s",
-                    );
-                    record(
-                        "rltools 10,000-step run incl. files, median".into(),
-                        threads,
-                        median(walls),
-                        "s",
-                    );
-                    record(
-                        "rltools final greedy return, median".into(),
-                        threads,
-                        median(returns),
-                        "return",
-                    );
+                    BenchConfig::Rltools => {
+                        let (mut loops, mut walls, mut returns) =
+                            (Vec::new(), Vec::new(), Vec::new());
+                        for seed in 0..args.repeats as u64 {
+                            let (lp, wall, ret) = rltools_run(seed, threads)?;
+                            loops.push(lp);
+                            walls.push(wall);
+                            returns.push(ret);
+                        }
+                        record(
+                            "rltools 10,000-step run, median loop time".into(),
+                            threads,
+                            median(loops),
+                            "s",
+                        );
+                        record(
+                            "rltools 10,000-step run incl. files, median".into(),
+                            threads,
+                            median(walls),
+                            "s",
+                        );
+                        record(
+                            "rltools final greedy return, median".into(),
+                            threads,
+                            median(returns),
+                            "return",
+                        );
+                    }
                 }
             }
         }

@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum};
 use crate::agent::{ActorObjective, Algorithm, CriticLoss, CriticTopology, Preset};
 use crate::env::{EnvKind, make};
 use crate::nn::Init;
+use crate::nn::gemm::Precision;
 use crate::noise::NoiseOptions;
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, Start, StopCriterion};
@@ -132,6 +133,10 @@ pub struct TrainArgs {
     /// Which critic value the actor ascends.
     #[arg(long, value_enum)]
     pub actor_objective: Option<ActorObjective>,
+    /// Arithmetic of the large training products: f32, or bf16 operands with f32 sums on the
+    /// AMX tile unit (Xeon Sapphire Rapids or later). Acting and exported policies stay f32.
+    #[arg(long, value_enum)]
+    pub precision: Option<Precision>,
 
     // --- Training loop (rlTrainingOptions) ---
     /// MATLAB MaxEpisodes.
@@ -217,6 +222,7 @@ impl TrainArgs {
         set!(a.critic_optimizer.l2_regularization, self.critic_l2);
         set!(a.critic_loss, self.critic_loss);
         set!(a.actor_objective, self.actor_objective);
+        set!(a.precision, self.precision);
         let noise_given =
             self.noise.is_some() || self.noise_std.is_some() || self.ou_theta.is_some();
         let (old_std, old_theta) = match a.exploration {

@@ -3,7 +3,52 @@
 //!
 //! All matrices are row-major with a leading dimension (`ld`: elements between the starts of two
 //! rows), as in row-major BLAS. The call is single-threaded, so its result depends only on the
-//! shapes and the inputs: the same bytes on every run on one machine.
+//! shapes and the inputs: the same bytes on every run on one machine. [`matmul_in`] sends the
+//! large products to the AMX tile unit instead when training asks for bf16 products.
+
+use serde::{Deserialize, Serialize};
+
+/// The arithmetic of the large products of training.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Precision {
+    /// f32 operands and sums (AVX-512 FMA through the `gemm` crate).
+    #[default]
+    F32,
+    /// Operands rounded to bfloat16, sums in f32, on the AMX tile unit ([`super::amx`]): for
+    /// products whose three sizes are all at least [`BF16_MIN_SIZE`] (the hidden-to-hidden
+    /// layers); the rest stay f32.
+    Bf16,
+}
+
+/// Smallest `m`, `k` and `n` a product needs to go to the tile unit under [`Precision::Bf16`]:
+/// narrower ones (a layer with the observation or action as input, the critic's one output)
+/// would be mostly padding, and stay f32.
+pub const BF16_MIN_SIZE: usize = 16;
+
+/// [`matmul`] in the given precision (see [`Precision::Bf16`] for which products it affects).
+#[allow(clippy::too_many_arguments)]
+pub fn matmul_in(
+    precision: Precision,
+    op_a: Op,
+    op_b: Op,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+) {
+    if precision == Precision::Bf16 && m.min(k).min(n) >= BF16_MIN_SIZE {
+        super::amx::matmul_bf16(op_a, op_b, m, k, n, a, lda, b, ldb, c, ldc, accumulate);
+    } else {
+        matmul(op_a, op_b, m, k, n, a, lda, b, ldb, c, ldc, accumulate);
+    }
+}
 
 /// Whether an operand is used as stored or transposed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -45,30 +90,8 @@ pub fn matmul(
         }
         return;
     }
-    // Stored shapes (rows x cols) of A and B, and their (row stride, column stride) once `op`
-    // is applied.
-    let (a_rows, a_cols, a_rs, a_cs) = match op_a {
-        Op::N => (m, k, lda, 1),
-        Op::T => (k, m, 1, lda),
-    };
-    let (b_rows, b_cols, b_rs, b_cs) = match op_b {
-        Op::N => (k, n, ldb, 1),
-        Op::T => (n, k, 1, ldb),
-    };
-    let (a_ld_ok, b_ld_ok) = match (op_a, op_b) {
-        (Op::N, Op::N) => (lda >= k, ldb >= n),
-        (Op::N, Op::T) => (lda >= k, ldb >= k),
-        (Op::T, Op::N) => (lda >= m, ldb >= n),
-        (Op::T, Op::T) => (lda >= m, ldb >= k),
-    };
-    assert!(
-        a_ld_ok && b_ld_ok && ldc >= n,
-        "leading dimension too small"
-    );
-    assert!(a.len() >= (a_rows - 1) * lda + a_cols, "A is too short");
-    assert!(b.len() >= (b_rows - 1) * ldb + b_cols, "B is too short");
-    assert!(c.len() >= (m - 1) * ldc + n, "C is too short");
-    // SAFETY: the asserts above check that every element the product reads (A: m x k through
+    let (a_rs, a_cs, b_rs, b_cs) = check(op_a, op_b, m, k, n, a, lda, b, ldb, c, ldc);
+    // SAFETY: `check` asserts that every element the product reads (A: m x k through
     // strides (a_rs, a_cs), B: k x n through (b_rs, b_cs)) and writes (C: m x n through (ldc, 1))
     // lies inside its slice; `c` is borrowed mutably, so it cannot alias `a` or `b`. The `gemm`
     // crate takes column stride before row stride, and computes
@@ -97,6 +120,48 @@ pub fn matmul(
             gemm::Parallelism::None,
         );
     }
+}
+
+/// Checks that every element a product of these shapes reads or writes lies inside its slice
+/// (`m`, `k`, `n` all positive); returns the (row, column) strides of `op(A)` and `op(B)`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn check(
+    op_a: Op,
+    op_b: Op,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    c: &[f32],
+    ldc: usize,
+) -> (usize, usize, usize, usize) {
+    // Stored shapes (rows x cols) of A and B, and their (row stride, column stride) once `op`
+    // is applied.
+    let (a_rows, a_cols, a_rs, a_cs) = match op_a {
+        Op::N => (m, k, lda, 1),
+        Op::T => (k, m, 1, lda),
+    };
+    let (b_rows, b_cols, b_rs, b_cs) = match op_b {
+        Op::N => (k, n, ldb, 1),
+        Op::T => (n, k, 1, ldb),
+    };
+    let (a_ld_ok, b_ld_ok) = match (op_a, op_b) {
+        (Op::N, Op::N) => (lda >= k, ldb >= n),
+        (Op::N, Op::T) => (lda >= k, ldb >= k),
+        (Op::T, Op::N) => (lda >= m, ldb >= n),
+        (Op::T, Op::T) => (lda >= m, ldb >= k),
+    };
+    assert!(
+        a_ld_ok && b_ld_ok && ldc >= n,
+        "leading dimension too small"
+    );
+    assert!(a.len() >= (a_rows - 1) * lda + a_cols, "A is too short");
+    assert!(b.len() >= (b_rows - 1) * ldb + b_cols, "B is too short");
+    assert!(c.len() >= (m - 1) * ldc + n, "C is too short");
+    (a_rs, a_cs, b_rs, b_cs)
 }
 
 #[cfg(test)]

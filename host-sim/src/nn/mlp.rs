@@ -20,7 +20,7 @@ use std::ops::Range;
 use rand_core::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::gemm::{Op, matmul};
+use super::gemm::{Op, Precision, matmul_in};
 
 /// An elementwise activation function.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -155,6 +155,7 @@ pub struct Mlp {
 #[derive(Clone, Debug)]
 pub struct Tape {
     capacity: usize,
+    precision: Precision,
     batch: usize,
     input: Vec<f32>,
     side: Vec<f32>,
@@ -163,6 +164,13 @@ pub struct Tape {
 }
 
 impl Tape {
+    /// The same buffers, with the large products of the passes in `precision` (f32 unless
+    /// set; see [`Precision`]).
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+
     /// The batch size of the last forward pass.
     pub fn batch(&self) -> usize {
         self.batch
@@ -326,6 +334,7 @@ impl Mlp {
     pub fn tape(&self, capacity: usize) -> Tape {
         Tape {
             capacity,
+            precision: Precision::F32,
             batch: 0,
             input: vec![0.0; capacity * self.inputs],
             side: vec![0.0; capacity * self.side_inputs()],
@@ -381,6 +390,7 @@ impl Mlp {
         tape.batch = batch;
         tape.input[..x.len()].copy_from_slice(x);
         tape.side[..side.len()].copy_from_slice(side);
+        let precision = tape.precision;
         let Tape {
             input,
             side: side_in,
@@ -396,7 +406,8 @@ impl Mlp {
                 row.copy_from_slice(&self.params[layer.bias..layer.bias + layer.outputs]);
             }
             let w = &self.params[layer.weight..layer.weight + layer.inputs * layer.outputs];
-            matmul(
+            matmul_in(
+                precision,
                 Op::N,
                 Op::N,
                 batch,
@@ -415,7 +426,8 @@ impl Mlp {
                     add_rows(z, &self.params[b..b + layer.outputs]);
                 }
                 let ws = &self.params[s.weight..s.weight + s.inputs * layer.outputs];
-                matmul(
+                matmul_in(
+                    precision,
                     Op::N,
                     Op::N,
                     batch,
@@ -504,6 +516,7 @@ impl Mlp {
             _ => 0,
         };
         tape.grads[n - 1][..d_out.len()].copy_from_slice(d_out);
+        let precision = tape.precision;
         let Tape {
             input,
             side: side_in,
@@ -523,7 +536,8 @@ impl Mlp {
             if let Some(grads) = grads.as_deref_mut() {
                 // dW = X^T dZ, db = column sums of dZ.
                 let (w, b) = self.layer_ranges(l);
-                matmul(
+                matmul_in(
+                    precision,
                     Op::T,
                     Op::N,
                     layer.inputs,
@@ -543,7 +557,8 @@ impl Mlp {
                 let ws = s.weight..s.weight + s.inputs * layer.outputs;
                 if let Some(grads) = grads.as_deref_mut() {
                     // dW_s = S^T dZ, db_s = column sums of dZ.
-                    matmul(
+                    matmul_in(
+                        precision,
                         Op::T,
                         Op::N,
                         s.inputs,
@@ -563,7 +578,8 @@ impl Mlp {
                 }
                 if let Some(ds) = d_side.as_deref_mut() {
                     // dS = dZ W_s^T
-                    matmul(
+                    matmul_in(
+                        precision,
                         Op::N,
                         Op::T,
                         batch,
@@ -582,7 +598,8 @@ impl Mlp {
             if l > stop {
                 // dL/dy of the layer below = dZ W^T
                 let (w, _) = self.layer_ranges(l);
-                matmul(
+                matmul_in(
+                    precision,
                     Op::N,
                     Op::T,
                     batch,

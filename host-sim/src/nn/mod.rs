@@ -2,6 +2,7 @@
 //! MATLAB's initialisation, and Adam with MATLAB's gradient clipping and L2 regularization.
 
 pub mod adam;
+pub mod amx;
 pub mod gemm;
 pub mod mlp;
 

@@ -20,8 +20,11 @@ use crate::plot::{Figure, Panel, Series};
 use crate::policy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
 use crate::replay::ReplayBuffer;
 
-const RESUME_MAGIC: &[u8; 8] = b"RLFCRES1";
-const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT1";
+/// Format 2 added `Td3Options::precision`; format 1 files (without it) still read, as f32.
+const RESUME_MAGIC: &[u8; 8] = b"RLFCRES2";
+const AGENT_MAGIC: &[u8; 8] = b"RLFCAGT2";
+const RESUME_MAGIC_1: &[u8; 8] = b"RLFCRES1";
+const AGENT_MAGIC_1: &[u8; 8] = b"RLFCAGT1";
 
 /// A checkpoint or resume file is unusable.
 #[derive(Debug, thiserror::Error)]
@@ -199,19 +202,24 @@ fn encode<T: Serialize + ?Sized>(magic: &[u8; 8], value: &T) -> anyhow::Result<V
     Ok(bytes)
 }
 
+/// Reads a file of the current format (`magic`) or of format 1 (`magic_1`).
 fn decode<T: for<'de> Deserialize<'de>>(
     path: &Path,
-    magic: &[u8; 8],
+    [magic, magic_1]: [&[u8; 8]; 2],
     kind: &'static str,
 ) -> Result<T, CheckpointError> {
     let bytes = std::fs::read(path).map_err(|error| CheckpointError::Read {
         path: path.to_path_buf(),
         error,
     })?;
-    let body = bytes
-        .strip_prefix(magic.as_slice())
-        .ok_or_else(|| CheckpointError::BadMagic(path.to_path_buf(), kind))?;
-    postcard::from_bytes(body).map_err(|e| CheckpointError::Decode {
+    let decoded = if let Some(body) = bytes.strip_prefix(magic.as_slice()) {
+        postcard::from_bytes(body)
+    } else if let Some(body) = bytes.strip_prefix(magic_1.as_slice()) {
+        crate::agent::options::format_1(|| postcard::from_bytes(body))
+    } else {
+        return Err(CheckpointError::BadMagic(path.to_path_buf(), kind));
+    };
+    decoded.map_err(|e| CheckpointError::Decode {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })
@@ -219,12 +227,12 @@ fn decode<T: for<'de> Deserialize<'de>>(
 
 /// Reads a resume state.
 pub fn load_resume(path: &Path) -> Result<LoopState, CheckpointError> {
-    decode(path, RESUME_MAGIC, "resume state")
+    decode(path, [RESUME_MAGIC, RESUME_MAGIC_1], "resume state")
 }
 
 /// Reads an agent file (`agent.bin` of a run or a checkpoint) and rebuilds the agent.
 pub fn load_agent(path: &Path) -> Result<(AgentFile, Td3), CheckpointError> {
-    let file: AgentFile = decode(path, AGENT_MAGIC, "agent")?;
+    let file: AgentFile = decode(path, [AGENT_MAGIC, AGENT_MAGIC_1], "agent")?;
     let agent = Td3::from_state(
         file.config.agent.clone(),
         file.obs_dim,
