@@ -238,28 +238,50 @@ impl TileConfig {
 }
 
 /// One 32 x 32 block of `C` over `kt` tile steps: `a0`/`a1` the packed tiles of its two block
-/// rows, `b0`/`b1` of its two block columns (consecutive tiles 1 KiB apart), written to `out`
-/// (32 x 32 f32, row-major).
+/// rows, `b0`/`b1` of its two block columns (consecutive tiles 1 KiB apart). The block is at `c`
+/// (row-major, `ldc` f32 between rows): summed onto it when `load`, else overwritten.
 ///
 /// # Safety
 /// The tile configuration of [`TileConfig::new`] must be loaded on this thread; `a0`, `a1`,
-/// `b0`, `b1` must each point to `kt` readable tiles and `out` to 32 x 32 writable f32.
+/// `b0`, `b1` must each point to `kt >= 1` readable tiles and `c` to 32 rows of 32 readable and
+/// writable f32, `ldc` apart.
+#[allow(clippy::too_many_arguments)]
 unsafe fn block(
     a0: *const u16,
     a1: *const u16,
     b0: *const u16,
     b1: *const u16,
     kt: usize,
-    out: *mut f32,
+    c: *mut f32,
+    ldc: usize,
+    load: bool,
 ) {
+    let cs = ldc * 4;
     // SAFETY: per the function's contract; the tile registers are not used by compiled code
     // (no AMX target feature is enabled), so they carry nothing between asm blocks.
     unsafe {
+        let (c1, c2) = (c.add(16), c.add(16 * ldc));
+        let c3 = c2.add(16);
+        if load {
+            std::arch::asm!(
+                "tileloadd tmm0, [{c} + {cs}*1]",
+                "tileloadd tmm1, [{c1} + {cs}*1]",
+                "tileloadd tmm2, [{c2} + {cs}*1]",
+                "tileloadd tmm3, [{c3} + {cs}*1]",
+                c = in(reg) c, c1 = in(reg) c1, c2 = in(reg) c2, c3 = in(reg) c3,
+                cs = in(reg) cs,
+                options(nostack, readonly),
+            );
+        } else {
+            std::arch::asm!(
+                "tilezero tmm0",
+                "tilezero tmm1",
+                "tilezero tmm2",
+                "tilezero tmm3",
+                options(nostack, nomem),
+            );
+        }
         std::arch::asm!(
-            "tilezero tmm0",
-            "tilezero tmm1",
-            "tilezero tmm2",
-            "tilezero tmm3",
             "2:",
             "tileloadd tmm4, [{a0} + {s}*1]",
             "tileloadd tmm5, [{a1} + {s}*1]",
@@ -285,11 +307,8 @@ unsafe fn block(
             b1 = inout(reg) b1 => _,
             kt = inout(reg) kt => _,
             s = in(reg) 64usize,
-            c = in(reg) out,
-            c1 = in(reg) out.add(16),
-            c2 = in(reg) out.add(16 * BLOCK),
-            c3 = in(reg) out.add(16 * BLOCK + 16),
-            cs = in(reg) BLOCK * 4,
+            c = in(reg) c, c1 = in(reg) c1, c2 = in(reg) c2, c3 = in(reg) c3,
+            cs = in(reg) cs,
             options(nostack),
         );
     }
@@ -342,28 +361,40 @@ pub fn matmul_bf16(
             pack_b(k, n, b, b_rs, b_cs, kp, np, pb);
         }
         let config = TileConfig::new();
-        let mut out = [0f32; BLOCK * BLOCK];
         // SAFETY: `config` is a valid palette-1 configuration (64 bytes, aligned).
         unsafe { std::arch::asm!("ldtilecfg [{}]", in(reg) config.0.as_ptr(), options(nostack)) };
+        // Blocks reaching past `C`'s edge go through `edge` (32 x 32), as whole blocks would.
+        let mut edge = [0f32; BLOCK * BLOCK];
         for jb in (0..np).step_by(BLOCK) {
             let b0 = pb[(jb / ROWS) * kt * TILE..].as_ptr();
             let b1 = pb[(jb / ROWS + 1) * kt * TILE..].as_ptr();
+            let cols = BLOCK.min(n - jb);
             for ib in (0..mp).step_by(BLOCK) {
                 let a0 = pa[(ib / ROWS) * kt * TILE..].as_ptr();
                 let a1 = pa[(ib / ROWS + 1) * kt * TILE..].as_ptr();
-                // SAFETY: the configuration is loaded above; each pointer starts a run of `kt`
-                // tiles inside its packed buffer (`mp / 16` block rows and `np / 16` block
-                // columns of `kt` tiles each); `out` is 32 x 32.
-                unsafe { block(a0, a1, b0, b1, kt, out.as_mut_ptr()) };
-                for r in 0..BLOCK.min(m.saturating_sub(ib)) {
-                    let cols = BLOCK.min(n - jb);
-                    let dst = &mut c[(ib + r) * ldc + jb..][..cols];
-                    let src = &out[r * BLOCK..r * BLOCK + cols];
-                    if accumulate {
-                        dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
-                    } else {
-                        dst.copy_from_slice(src);
+                let rows = BLOCK.min(m - ib);
+                if rows == BLOCK && cols == BLOCK {
+                    // SAFETY: the configuration is loaded above; each packed pointer starts a
+                    // run of `kt` tiles inside its buffer (`mp / 16` block rows, `np / 16`
+                    // block columns of `kt` tiles each); rows ib..ib + 32 and columns
+                    // jb..jb + 32 of `C` lie inside `c` (`check`), which is borrowed mutably.
+                    unsafe {
+                        let at = c.as_mut_ptr().add(ib * ldc + jb);
+                        block(a0, a1, b0, b1, kt, at, ldc, accumulate);
                     }
+                    continue;
+                }
+                for r in 0..BLOCK {
+                    let e = &mut edge[r * BLOCK..(r + 1) * BLOCK];
+                    e.fill(0.0);
+                    if accumulate && r < rows {
+                        e[..cols].copy_from_slice(&c[(ib + r) * ldc + jb..][..cols]);
+                    }
+                }
+                // SAFETY: as above, with `edge` (32 x 32) as the block.
+                unsafe { block(a0, a1, b0, b1, kt, edge.as_mut_ptr(), BLOCK, accumulate) };
+                for r in 0..rows {
+                    c[(ib + r) * ldc + jb..][..cols].copy_from_slice(&edge[r * BLOCK..][..cols]);
                 }
             }
         }
