@@ -176,7 +176,7 @@ fn td3_learns_pendulum_on_a_small_budget() {
 }
 
 /// The same run with bf16 products on the AMX tile unit (`--precision bf16`) learns as well, and
-/// is as reproducible: two runs with one seed give the same bytes. On a CPU without the tile
+/// is as reproducible: two runs with one seed give the same bytes, with one thread or two. On a CPU without the tile
 /// unit the option is refused by name instead.
 #[test]
 fn td3_with_bf16_products_learns_pendulum_and_repeats_itself() {
@@ -220,8 +220,24 @@ fn td3_with_bf16_products_learns_pendulum_and_repeats_itself() {
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
     run(&short, &a, Start::Fresh);
     run(&short, &b, Start::Fresh);
+    // Two threads (the twin critics side by side, each with its own packing buffers) too.
+    let two = tmp.path().join("two");
+    let mut env = Pendulum::new();
+    train::run(
+        &short,
+        &mut env,
+        &two,
+        Start::Fresh,
+        2,
+        &mut Progress::hidden(),
+    )
+    .unwrap();
     for file in ["episodes.csv", "agent.bin"] {
         assert!(same(&a.join(file), &b.join(file)), "{file} differs");
+        assert!(
+            same(&a.join(file), &two.join(file)),
+            "{file} differs with 2 threads"
+        );
     }
     // ... and differ from the f32 run: the products did run in bf16.
     short.agent.precision = Precision::F32;
