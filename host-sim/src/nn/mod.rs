@@ -2,6 +2,10 @@
 //! MATLAB's initialisation, and Adam with MATLAB's gradient clipping and L2 regularization.
 
 pub mod adam;
+#[cfg(target_arch = "x86_64")]
+pub mod amx;
+#[cfg(not(target_arch = "x86_64"))]
+#[path = "amx_none.rs"]
 pub mod amx;
 pub mod gemm;
 pub mod mlp;
