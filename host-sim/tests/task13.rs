@@ -17,6 +17,7 @@ fn config(out: &std::path::Path) -> Task13Config {
         jobs: 2,
         out: out.to_path_buf(),
         command: "rlfc task13 --episodes 6 (test)".into(),
+        precision: rlfc_host_sim::nn::gemm::Precision::F32,
     }
 }
 

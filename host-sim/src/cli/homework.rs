@@ -19,6 +19,7 @@ use indicatif::MultiProgress;
 use crate::agent::Algorithm;
 use crate::cli::hil::{HilArgs, PlantKind, PolicyFigures, deploy};
 use crate::mdp::homework::{HomeworkOptions, run_homework_to_dir};
+use crate::nn::gemm::Precision;
 use crate::task13::{self, BipedPreset, Task13Config};
 
 /// Arguments of `rlfc homework`.
@@ -118,6 +119,7 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
         jobs: std::thread::available_parallelism().map_or(1, usize::from),
         out: out.join("task13"),
         command: super::task13::command_line(),
+        precision: Precision::F32,
     };
     let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
     let _ = writeln!(md, "## Task 13: DDPG vs TD3 on the walking biped\n");

@@ -7,6 +7,7 @@ use clap::Args;
 use indicatif::MultiProgress;
 
 use crate::agent::Algorithm;
+use crate::nn::gemm::Precision;
 use crate::task13::{self, BipedPreset, Task13Config};
 
 /// Arguments of `rlfc task13`.
@@ -44,6 +45,10 @@ pub struct Task13Args {
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Arithmetic of the large training products: f32, or bf16 operands with f32 sums on the
+    /// AMX tile unit (see `rlfc train --help`).
+    #[arg(long, value_enum, default_value = "f32")]
+    pub precision: Precision,
 }
 
 impl Task13Args {
@@ -71,6 +76,7 @@ impl Task13Args {
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)),
             out: self.out.clone(),
             command: command_line(),
+            precision: self.precision,
         }
     }
 }

@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, CriticTopology, Preset, Td3Options};
 use crate::env::{EnvKind, make};
+use crate::nn::{amx, gemm::Precision};
 use crate::noise::NoiseOptions;
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
@@ -73,6 +74,7 @@ pub fn run_config(
     seed: u64,
     episodes: usize,
     checkpoints: &[usize],
+    precision: Precision,
 ) -> RunConfig {
     let mut config = match preset {
         BipedPreset::MatlabBiped => {
@@ -98,6 +100,7 @@ pub fn run_config(
             }
         }
     };
+    config.agent.precision = precision;
     let t = &mut config.train;
     t.max_episodes = episodes;
     t.seed = seed;
@@ -132,6 +135,14 @@ pub struct Task13Config {
     pub out: PathBuf,
     /// The command line that produced this, for the report.
     pub command: String,
+    /// Arithmetic of the large training products (`Td3Options::precision`); absent from the
+    /// summary of an f32 study, as before the option existed.
+    #[serde(default, skip_serializing_if = "is_f32")]
+    pub precision: Precision,
+}
+
+fn is_f32(p: &Precision) -> bool {
+    *p == Precision::F32
 }
 
 impl Task13Config {
@@ -145,6 +156,9 @@ impl Task13Config {
         }
         if self.eval_episodes == 0 {
             bail!("--eval-episodes must be at least 1");
+        }
+        if self.precision == Precision::Bf16 && !amx::available() {
+            bail!("--precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16; this one has none");
         }
         if let Some(c) = self
             .checkpoints
@@ -320,7 +334,14 @@ fn train_and_evaluate(
     let label = run_label(algorithm, seed);
     let dir = config.out.join("runs").join(&label);
     let files = RunFiles { dir: dir.clone() };
-    let run_config = run_config(config.preset, algorithm, seed, config.episodes, checkpoints);
+    let run_config = run_config(
+        config.preset,
+        algorithm,
+        seed,
+        config.episodes,
+        checkpoints,
+        config.precision,
+    );
     let timing_path = dir.join("timing.json");
     let mut timing: Timing = read_json(&timing_path).unwrap_or_default();
 
@@ -428,6 +449,7 @@ mod tests {
             jobs: 1,
             out: PathBuf::from("x"),
             command: String::new(),
+            precision: Precision::F32,
         };
         assert_eq!(cfg.checkpoint_list(), vec![20, 80, 100]);
         assert!(cfg.validate().is_ok());
@@ -441,8 +463,23 @@ mod tests {
     #[test]
     fn presets_differ_only_where_documented_and_validate() {
         for algo in [Algorithm::Ddpg, Algorithm::Td3] {
-            let fast = run_config(BipedPreset::Fast, algo, 3, 6000, &[3000, 6000]);
-            let matlab = run_config(BipedPreset::MatlabBiped, algo, 3, 6000, &[3000, 6000]);
+            let fast = run_config(
+                BipedPreset::Fast,
+                algo,
+                3,
+                6000,
+                &[3000, 6000],
+                Precision::F32,
+            );
+            let matlab = run_config(
+                BipedPreset::MatlabBiped,
+                algo,
+                3,
+                6000,
+                &[3000, 6000],
+                Precision::Bf16,
+            );
+            assert_eq!(matlab.agent.precision, Precision::Bf16);
             assert!(fast.validate().is_ok() && matlab.validate().is_ok());
             assert_eq!(fast.agent.actor_hidden, FAST_HIDDEN.to_vec());
             assert_eq!(matlab.agent.actor_hidden, vec![400, 300]);

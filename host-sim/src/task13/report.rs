@@ -9,6 +9,7 @@ use anyhow::Context;
 use super::eval::WALK_DISTANCE_M;
 use super::{RunRecord, Task13Outcome, algo_name, algo_title, read_stats};
 use crate::agent::Algorithm;
+use crate::nn::gemm::Precision;
 use crate::plot::{Figure, Panel, Series};
 use crate::train::EpisodeStats;
 
@@ -302,10 +303,14 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
     let _ = writeln!(md, "Produced by:\n\n```\n{}\n```\n", cfg.command);
     let _ = writeln!(
         md,
-        "Preset `{}`, {} episodes per run, checkpoints at {:?}, seeds {:?}, {} greedy evaluation \
+        "Preset `{}`{}, {} episodes per run, checkpoints at {:?}, seeds {:?}, {} greedy evaluation \
          episodes per checkpoint (the same seeds for every checkpoint). {} Machine: {}. Wall \
          time of this invocation: {:.0} s.\n",
         cfg.preset.name(),
+        match cfg.precision {
+            Precision::F32 => "",
+            Precision::Bf16 => " with bf16 products on the AMX tile unit (`--precision bf16`)",
+        },
         cfg.episodes,
         checkpoints,
         cfg.seeds,
