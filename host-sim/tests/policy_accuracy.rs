@@ -174,3 +174,22 @@ fn tanh_hidden_layers_and_identity_outputs_quantize_within_1_percent() {
         assert!(e.max_abs > 0.0, "{format}: identical to f32");
     }
 }
+
+/// A format this version cannot write (int32 with weight bits outside 2..=16) is one clear
+/// error, never a panic.
+#[test]
+fn unsupported_weight_widths_are_an_error() {
+    let desc = random_actor(&[3, 8, 1], InitStyle::Trained, 5);
+    let calibration = observations(&desc, 50, 6);
+    for weight_bits in [0u8, 1, 17] {
+        let options = QuantizeOptions {
+            format: NumberFormat::Int32 { weight_bits },
+            ..QuantizeOptions::default()
+        };
+        let err = quantize(&desc, &calibration, &options).unwrap_err();
+        assert!(
+            err.to_string().contains("number format"),
+            "{weight_bits}: {err}"
+        );
+    }
+}

@@ -39,7 +39,9 @@
 use rlfc_core::policy::quant::{TANH_HIDDEN_OUTPUT_SCALE, TANH_INPUT_SCALE, TANH_OUTPUT_SCALE};
 use rlfc_core::policy::quant16::{self, ChannelBounds};
 use rlfc_core::policy::quant32::{self, pack_codes};
-use rlfc_core::policy::{Activation, LayerQuant, NumberFormat, Policy, WeightWidth};
+use rlfc_core::policy::{
+    Activation, HeaderField, LayerQuant, NumberFormat, Policy, PolicyError, WeightWidth,
+};
 use serde::Serialize;
 
 use super::desc::{push_f32s, push_i32s, write_file};
@@ -320,6 +322,13 @@ pub fn quantize(
     }
     if !(options.headroom.is_finite() && options.headroom >= 1.0) {
         return Err(PolicyBuildError::Headroom(options.headroom));
+    }
+    // The decoder's own test (int32 weight bits in [2, 16]), before any scale is computed.
+    if !options.format.is_supported() {
+        return Err(PolicyError::MalformedHeader {
+            field: HeaderField::NumberFormat,
+        }
+        .into());
     }
     let f32_bytes = encode_f32(desc)?;
     let f32_policy = Policy::decode(&f32_bytes)?;
