@@ -226,6 +226,31 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// The update configurations: name, options and (observations, actions); `None` for the
+/// RLtools run, which is a whole training run.
+fn update_config(config: BenchConfig) -> Option<(&'static str, Td3Options, (usize, usize))> {
+    Some(match config {
+        BenchConfig::Sb3_400_300 => (
+            "sb3-400-300",
+            Td3Options::preset(Preset::Sb3, Algorithm::Td3),
+            (3, 1),
+        ),
+        BenchConfig::Sb3_64_64 => {
+            let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
+            o.actor_hidden = vec![64, 64];
+            o.critic_hidden = vec![64, 64];
+            o.mini_batch_size = 128;
+            ("sb3-64-64", o, (3, 1))
+        }
+        BenchConfig::MatlabBiped => (
+            "matlab-biped",
+            Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3),
+            (29, 6),
+        ),
+        BenchConfig::Rltools => return None,
+    })
+}
+
 /// Runs `rlfc bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if let Some(&t) = args.threads.iter().find(|&&t| !(1..=2).contains(&t)) {
@@ -279,89 +304,55 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     for config in configs {
         for &threads in &args.threads {
-            for &precision in &args.precision {
-                // The RLtools run is one f32 configuration (its 64-wide layers are f32 either way).
-                if config == BenchConfig::Rltools && precision != Precision::F32 {
-                    continue;
+            let Some((name, options, (obs, act))) = update_config(config) else {
+                // The RLtools run: RLtools' own f32 configuration, in f32 only.
+                let (mut loops, mut walls, mut returns) = (Vec::new(), Vec::new(), Vec::new());
+                for seed in 0..args.repeats as u64 {
+                    let (lp, wall, ret) = rltools_run(seed, threads)?;
+                    loops.push(lp);
+                    walls.push(wall);
+                    returns.push(ret);
                 }
-                let suffix = match precision {
-                    Precision::F32 => "",
-                    Precision::Bf16 => " bf16",
+                record(
+                    "rltools 10,000-step run, median loop time".into(),
+                    threads,
+                    median(loops),
+                    "s",
+                );
+                record(
+                    "rltools 10,000-step run incl. files, median".into(),
+                    threads,
+                    median(walls),
+                    "s",
+                );
+                record(
+                    "rltools final greedy return, median".into(),
+                    threads,
+                    median(returns),
+                    "return",
+                );
+                continue;
+            };
+            for &precision in &args.precision {
+                let name = match precision {
+                    Precision::F32 => name.to_string(),
+                    Precision::Bf16 => format!("{name} bf16"),
                 };
-                match config {
-                    BenchConfig::Sb3_400_300
-                    | BenchConfig::Sb3_64_64
-                    | BenchConfig::MatlabBiped => {
-                        let (name, options, dims) = match config {
-                            BenchConfig::Sb3_400_300 => (
-                                "sb3-400-300",
-                                Td3Options::preset(Preset::Sb3, Algorithm::Td3),
-                                (3, 1),
-                            ),
-                            BenchConfig::Sb3_64_64 => {
-                                let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
-                                o.actor_hidden = vec![64, 64];
-                                o.critic_hidden = vec![64, 64];
-                                o.mini_batch_size = 128;
-                                ("sb3-64-64", o, (3, 1))
-                            }
-                            _ => (
-                                "matlab-biped",
-                                Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3),
-                                (29, 6),
-                            ),
-                        };
-                        let options = Td3Options {
-                            precision,
-                            ..options
-                        };
-                        let (ups, gflops) =
-                            update_rate(&options, dims.0, dims.1, threads, args.seconds)?;
-                        record(format!("{name}{suffix} updates"), threads, ups, "updates/s");
-                        record(
-                            format!("{name}{suffix} update arithmetic"),
-                            threads,
-                            gflops,
-                            "GFLOP/s",
-                        );
-                        if dims == (3, 1) {
-                            let tps = training_rate(&options, threads, args.seconds)?;
-                            record(
-                                format!("{name}{suffix} training steps"),
-                                threads,
-                                tps,
-                                "steps/s",
-                            );
-                        }
-                    }
-                    BenchConfig::Rltools => {
-                        let (mut loops, mut walls, mut returns) =
-                            (Vec::new(), Vec::new(), Vec::new());
-                        for seed in 0..args.repeats as u64 {
-                            let (lp, wall, ret) = rltools_run(seed, threads)?;
-                            loops.push(lp);
-                            walls.push(wall);
-                            returns.push(ret);
-                        }
-                        record(
-                            "rltools 10,000-step run, median loop time".into(),
-                            threads,
-                            median(loops),
-                            "s",
-                        );
-                        record(
-                            "rltools 10,000-step run incl. files, median".into(),
-                            threads,
-                            median(walls),
-                            "s",
-                        );
-                        record(
-                            "rltools final greedy return, median".into(),
-                            threads,
-                            median(returns),
-                            "return",
-                        );
-                    }
+                let options = Td3Options {
+                    precision,
+                    ..options.clone()
+                };
+                let (ups, gflops) = update_rate(&options, obs, act, threads, args.seconds)?;
+                record(format!("{name} updates"), threads, ups, "updates/s");
+                record(
+                    format!("{name} update arithmetic"),
+                    threads,
+                    gflops,
+                    "GFLOP/s",
+                );
+                if (obs, act) == (3, 1) {
+                    let tps = training_rate(&options, threads, args.seconds)?;
+                    record(format!("{name} training steps"), threads, tps, "steps/s");
                 }
             }
         }
