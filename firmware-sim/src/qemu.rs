@@ -353,8 +353,8 @@ impl Drop for QemuDevice {
     }
 }
 
-/// Observations the inference firmware computes.
-pub const INFERENCE_SAMPLES: usize = 16;
+/// Observations the inference firmware computes (`rlfc_core::policy::probe::PROBE_SAMPLES`).
+pub const INFERENCE_SAMPLES: usize = probe::PROBE_SAMPLES;
 
 /// The observations the inference firmware (firmware-sim/qemu/src/bin/infer.rs) feeds its
 /// actor: the probe sequence of `rlfc_core::policy::probe`, `obs` per row,

@@ -6,6 +6,9 @@
 /// The generator's starting state.
 pub const PROBE_SEED: u32 = 0x2545_F491;
 
+/// Probe observations the inference firmware computes, one forward pass each.
+pub const PROBE_SAMPLES: usize = 16;
+
 /// The next probe value: one xorshift32 step of `state`, then `(x >> 8) * 2^-22 - 2`, uniform
 /// in `[-2, 2)` and exact in f32.
 pub fn next_probe(state: &mut u32) -> f32 {

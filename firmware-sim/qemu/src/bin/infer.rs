@@ -1,24 +1,21 @@
 //! The inference firmware: the smallest image that runs the policy embedded in flash at build
 //! time (`RLFC_POLICY`). It decodes the policy in place (every check, CRC included), computes
-//! the actions of [`SAMPLES`] probe observations (`rlfc_core::policy::probe`), prints each action's f32 bits over
-//! semihosting, then the clock ticks of the slowest forward pass (SysTick) and the stack
-//! peak, and exits. No link, no control loop: its flash is the
-//! policy plus what inference needs (`rlfc_firmware_sim::run_inference` runs it and compares
-//! the bits with the host's forward pass).
+//! the actions of [`PROBE_SAMPLES`] probe observations (`rlfc_core::policy::probe`), prints
+//! each action's f32 bits over semihosting, then the clock ticks of the slowest forward pass
+//! (SysTick) and the stack peak, and exits. No link, no control loop: its flash is the policy
+//! plus what inference needs (`rlfc_firmware_sim::run_inference` runs it and compares the bits
+//! with the host's forward pass).
 #![no_std]
 #![no_main]
 
 use cortex_m_semihosting::{debug, hprint, hprintln};
 use rlfc_core::control::Clock;
-use rlfc_core::policy::probe::{PROBE_SEED, next_probe};
+use rlfc_core::policy::probe::{PROBE_SAMPLES, PROBE_SEED, next_probe};
 
 mod policy {
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
 }
 use policy::{ACT, Actor, FIXED_POINT, OBS, POLICY};
-
-/// Observations computed.
-const SAMPLES: u32 = 16;
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
@@ -27,7 +24,7 @@ fn main() -> ! {
     let mut state = PROBE_SEED;
     let (mut obs, mut action) = ([0.0f32; OBS], [0.0f32; ACT]);
     let mut worst = 0;
-    for _ in 0..SAMPLES {
+    for _ in 0..PROBE_SAMPLES {
         obs.iter_mut().for_each(|o| *o = next_probe(&mut state));
         let start = clock.now();
         actor.forward(&obs, &mut action);
