@@ -63,24 +63,6 @@ fn detect() -> bool {
     false
 }
 
-/// `x` rounded to bfloat16 as the packing instruction (`VCVTNE2PS2BF16`) rounds it: to nearest
-/// even, subnormal inputs to zero, NaN stays NaN.
-pub fn bf16(x: f32) -> u16 {
-    let b = x.to_bits();
-    if x.is_nan() {
-        return ((b >> 16) | 0x40) as u16;
-    }
-    if x.is_subnormal() {
-        return ((b >> 16) & 0x8000) as u16;
-    }
-    ((b + 0x7fff + ((b >> 16) & 1)) >> 16) as u16
-}
-
-/// The f32 value of a bfloat16.
-pub fn f32_of(h: u16) -> f32 {
-    f32::from_bits((h as u32) << 16)
-}
-
 fn round_up(x: usize, to: usize) -> usize {
     x.div_ceil(to) * to
 }
@@ -406,6 +388,24 @@ pub fn matmul_bf16(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The test's reference: `x` rounded to bfloat16 as the packing instruction
+    /// (`VCVTNE2PS2BF16`) rounds it: to nearest even, subnormal inputs to zero, NaN stays NaN.
+    fn bf16(x: f32) -> u16 {
+        let b = x.to_bits();
+        if x.is_nan() {
+            return ((b >> 16) | 0x40) as u16;
+        }
+        if x.is_subnormal() {
+            return ((b >> 16) & 0x8000) as u16;
+        }
+        ((b + 0x7fff + ((b >> 16) & 1)) >> 16) as u16
+    }
+
+    /// The f32 value of a bfloat16.
+    fn f32_of(h: u16) -> f32 {
+        f32::from_bits((h as u32) << 16)
+    }
 
     #[test]
     fn rounding_to_bf16_is_to_nearest_even() {
