@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::nn::gemm::Precision;
-use crate::nn::{AdamOptions, Init, amx};
+use crate::nn::{AdamOptions, Init};
 use crate::noise::NoiseOptions;
 
 /// The algorithm a set of options configures.
@@ -301,14 +301,7 @@ impl Td3Options {
                 self.critic_hidden
             ));
         }
-        if self.precision == Precision::Bf16 && !amx::available() {
-            return Err(
-                "precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16 (Intel Xeon \
-                        Sapphire Rapids or later) and a Linux that grants the tile registers; \
-                        this machine has not: use precision f32"
-                    .into(),
-            );
-        }
+        self.precision.check_available()?;
         if self.actor_hidden.contains(&0) || self.critic_hidden.contains(&0) {
             return Err("hidden widths must be positive".into());
         }

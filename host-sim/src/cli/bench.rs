@@ -259,10 +259,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     if args.seconds.is_nan() || args.seconds <= 0.0 || args.repeats == 0 {
         anyhow::bail!("--seconds must be positive and --repeats at least 1");
     }
-    if args.precision.contains(&Precision::Bf16) && !amx::available() {
-        anyhow::bail!(
-            "--precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16; this one has none"
-        );
+    for precision in &args.precision {
+        precision.check_available().map_err(anyhow::Error::msg)?;
     }
     if cfg!(debug_assertions) {
         eprintln!("warning: a debug build; measure with `cargo run --release -- bench`");

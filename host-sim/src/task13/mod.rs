@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, CriticTopology, Preset, Td3Options};
 use crate::env::{EnvKind, make};
-use crate::nn::{amx, gemm::Precision};
+use crate::nn::gemm::Precision;
 use crate::noise::NoiseOptions;
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
@@ -157,9 +157,9 @@ impl Task13Config {
         if self.eval_episodes == 0 {
             bail!("--eval-episodes must be at least 1");
         }
-        if self.precision == Precision::Bf16 && !amx::available() {
-            bail!("--precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16; this one has none");
-        }
+        self.precision
+            .check_available()
+            .map_err(anyhow::Error::msg)?;
         if let Some(c) = self
             .checkpoints
             .iter()
