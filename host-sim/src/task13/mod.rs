@@ -108,8 +108,10 @@ pub fn run_config(
     t.eval_every_episodes = 0;
     t.checkpoints = checkpoints.to_vec();
     t.resume_every_secs = 120.0;
-    // The 1e6 buffer of the MATLAB preset is 280 MB: a resume without it restarts the buffer.
-    t.resume_with_replay = config.agent.experience_buffer_length <= FAST_BUFFER;
+    // The replay buffer goes into the resume state in both presets, so that a resumed or
+    // extended run is the uninterrupted one bit for bit; it grows with use, to 264 MB at the
+    // MATLAB preset's 1e6 transitions.
+    t.resume_with_replay = true;
     config
 }
 
@@ -480,7 +482,16 @@ mod tests {
                 Precision::Bf16,
             );
             assert_eq!(matlab.agent.precision, Precision::Bf16);
-            assert!(fast.validate().is_ok() && matlab.validate().is_ok());
+            assert!(fast.validate().is_ok());
+            // bf16 validates only where the CPU has the tile unit; elsewhere the refusal is
+            // the behaviour under test.
+            match Precision::Bf16.check_available() {
+                Ok(()) => assert!(matlab.validate().is_ok()),
+                Err(_) => {
+                    let err = matlab.validate().unwrap_err().to_string();
+                    assert!(err.contains("bf16"), "{err}");
+                }
+            }
             assert_eq!(fast.agent.actor_hidden, FAST_HIDDEN.to_vec());
             assert_eq!(matlab.agent.actor_hidden, vec![400, 300]);
             assert_eq!(fast.train.seed, 3);

@@ -177,6 +177,7 @@ impl RunConfig {
             let mut c = c.clone();
             c.train.resume_every_episodes = 0;
             c.train.resume_every_secs = 0.0;
+            c.train.resume_with_replay = true;
             c.train.max_episodes = 0;
             c.train.checkpoints.clear();
             c
