@@ -7,7 +7,7 @@
 # Route 1 (a normal developer machine): `rustup target add thumbv7em-none-eabihf` was run.
 # Route 2 (machines where rustup cannot download): Debian's rustc-web + rust-web-src build `core`
 # from source with -Zbuild-std=core; installed here with apt-get when missing and we are root.
-# See ../shared/notes/cross-toolchain.md and docs/firmware.md.
+# See docs/firmware.md.
 
 THUMB_TARGET=thumbv7em-none-eabihf
 DEBIAN_PKGS="rustc-web cargo-web rust-web-src lld-22"

@@ -1,6 +1,6 @@
 //! What MATLAB's "sgdm" critic optimizer does to a Q-table (docs/tabular.md, "Update rules").
 //!
-//! The rule, as `rlQAgent` applies it (matlab-anchor §2.5): gradient `-2 (y - Q(s,a))` on the
+//! The rule, as `rlQAgent` applies it (docs/references.md, "MATLAB's tabular Q update"): gradient `-2 (y - Q(s,a))` on the
 //! visited entry, then `v = Momentum v - LearnRate g; Q += v` on the whole table. Findings:
 //! - Momentum 0: exactly the textbook rule with alpha = 2 LearnRate.
 //! - One entry pulled toward a fixed target with Momentum 0.9, LearnRate 0.1: a heavy ball that

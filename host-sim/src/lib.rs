@@ -8,6 +8,7 @@ pub mod cli;
 pub mod env;
 pub mod hil;
 pub mod io;
+pub mod machine;
 pub mod mdp;
 pub mod nn;
 pub mod noise;

@@ -106,7 +106,7 @@ mod tests {
     #[test]
     fn ou_noise_settles_at_matlabs_stationary_std() {
         // theta 1, std 0.1, Ts 0.025: stationary std = std sqrt(Ts / (1 - (1 - theta Ts)^2))
-        // = 0.1 sqrt(0.025 / 0.049375) ~ 0.0712 (matlab-anchor 1.8: ~0.071).
+        // = 0.1 sqrt(0.025 / 0.049375) ~ 0.0712 (docs/references.md, "MATLAB's biped agents": ~0.071).
         let options = NoiseOptions::OrnsteinUhlenbeck {
             mean: 0.0,
             theta: 1.0,

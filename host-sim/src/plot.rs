@@ -60,6 +60,8 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Horizontal reference lines `(label, y)`, dashed (e.g. the optimal return).
     pub hlines: Vec<(String, f64)>,
+    /// A fixed y axis (e.g. `0.0..1.0` for a fraction); `None` fits the data.
+    pub y_range: Option<std::ops::Range<f64>>,
 }
 
 /// A figure of panels stacked vertically.
@@ -220,6 +222,20 @@ fn bounds(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     (x0..x1, (y0 - margin)..(y1 + margin))
 }
 
+/// A tick label without a trailing `.0`: whole numbers as integers ("1000", not "1000.0"),
+/// others with at most 3 decimals, trailing zeros dropped ("0.25", "-1.5").
+pub fn tick_label(v: f64) -> String {
+    if !v.is_finite() {
+        return v.to_string();
+    }
+    let text = format!("{v:.3}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    match text {
+        "-0" | "" => "0".to_string(),
+        t => t.to_string(),
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     area: &DrawingArea<DB, Shift>,
@@ -227,10 +243,19 @@ fn draw_panel<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let (xr, yr) = bounds(panel);
+    let (xr, fitted) = bounds(panel);
+    let yr = panel.y_range.clone().unwrap_or(fitted);
+    // Headroom above the data for the legend (upper right), so that it covers no data: one
+    // 20-pixel row per entry plus padding, as a fraction of the plotting height.
+    let entries = panel.series.len() + panel.hlines.len();
+    let plot_height = f64::from(area.dim_in_pixel().1).max(200.0) - 44.0 - 40.0;
+    let legend = (20.0 * entries as f64 + 16.0) / plot_height;
+    let yr = yr.start..yr.end + (yr.end - yr.start) * legend / (1.0 - legend).max(0.2);
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, (FONT, 22))
         .margin(12)
+        // Room for the last x tick label, which is centred on the right edge.
+        .margin_right(36)
         .x_label_area_size(44)
         .y_label_area_size(64)
         .build_cartesian_2d(xr.clone(), yr)
@@ -239,6 +264,8 @@ where
         .configure_mesh()
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
         .label_style((FONT, 14))
         .axis_desc_style((FONT, 16))
         .light_line_style(RGBColor(235, 235, 235))
@@ -303,7 +330,7 @@ where
         .label_font((FONT, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK.mix(0.3))
-        .position(SeriesLabelPosition::LowerRight)
+        .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(plot_err)?;
     Ok(())
@@ -329,6 +356,7 @@ mod tests {
                 markers: false,
             }],
             hlines: vec![("optimum".into(), 1.0)],
+            y_range: None,
         }
     }
 
@@ -343,6 +371,16 @@ mod tests {
         fig.save(&svg).unwrap();
         assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
+    }
+
+    #[test]
+    fn tick_labels_drop_trailing_zeros() {
+        assert_eq!(tick_label(1000.0), "1000");
+        assert_eq!(tick_label(6000.0), "6000");
+        assert_eq!(tick_label(0.25), "0.25");
+        assert_eq!(tick_label(-1.5), "-1.5");
+        assert_eq!(tick_label(-0.0001), "0");
+        assert_eq!(tick_label(0.1 + 0.2), "0.3");
     }
 
     #[test]

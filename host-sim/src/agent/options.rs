@@ -56,7 +56,7 @@ pub enum ActorObjective {
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {
     /// MATLAB's walking-biped example (`createNetworks.m`, `createDDPGAgent.m`,
-    /// `createTD3Agent.m`, R2021a; matlab-anchor §1.7-1.9).
+    /// `createTD3Agent.m`, R2021a; docs/references.md, "MATLAB's biped agents").
     MatlabBiped,
     /// Stable-Baselines3 2.x library defaults, with the Gaussian 0.1 exploration of SB3's TD3
     /// example (SB3 has no default noise).
@@ -65,7 +65,7 @@ pub enum Preset {
     /// SB3 defaults with gamma 0.98, buffer 2e5, Gaussian 0.1 (warm-up 1e4 is a training
     /// option).
     Zoo,
-    /// RLtools' TD3 Pendulum benchmark (rltools.md §2.1): 64-64 nets, batch 100, buffer 1e4.
+    /// RLtools' TD3 Pendulum benchmark (docs/references.md, "RLtools' TD3 Pendulum benchmark"): 64-64 nets, batch 100, buffer 1e4.
     Rltools,
 }
 

@@ -66,6 +66,19 @@ pub struct BenchArgs {
     pub json: Option<std::path::PathBuf>,
 }
 
+/// What `rlfc bench --json` writes: the machine beside its figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// Cores and CPU model.
+    pub machine: String,
+    /// The f32 product kernels that ran.
+    pub f32_kernel: &'static str,
+    /// The bf16 product kernels, if any.
+    pub bf16_kernel: &'static str,
+    /// The figures.
+    pub measurements: Vec<Measurement>,
+}
+
 /// One measured figure.
 #[derive(Clone, Debug, Serialize)]
 pub struct Measurement {
@@ -270,6 +283,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         args.configs.clone()
     };
+    // Every figure below holds for this CPU and these kernels only.
+    outln!("machine: {}", crate::machine::summary());
+    outln!(
+        "kernels: f32 {}; bf16 {}",
+        crate::machine::f32_kernel(),
+        crate::machine::bf16_kernel()
+    );
     let mut out: Vec<Measurement> = Vec::new();
     let mut record = |name: String, threads: usize, value: f64, unit: &str| {
         outln!("{name:<44} threads {threads}: {value:>12.2} {unit}");
@@ -356,7 +376,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         }
     }
     if let Some(path) = &args.json {
-        crate::io::write_json_atomic(path, &out)?;
+        let report = BenchReport {
+            machine: crate::machine::summary(),
+            f32_kernel: crate::machine::f32_kernel(),
+            bf16_kernel: crate::machine::bf16_kernel(),
+            measurements: out,
+        };
+        crate::io::write_json_atomic(path, &report)?;
     }
     Ok(())
 }

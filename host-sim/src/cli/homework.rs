@@ -131,11 +131,11 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
         seeds,
         config.checkpoint_list()
     );
-    let report = std::fs::read_to_string(config.out.join("report.md")).unwrap_or_default();
-    if let Some(obs) = report.split("## What the numbers show").nth(1) {
-        let body = obs.split("\n## ").next().unwrap_or("");
-        let _ = writeln!(md, "What the numbers show:{body}");
+    let _ = writeln!(md, "What the numbers show:\n");
+    for line in &outcome.observations {
+        let _ = writeln!(md, "- {line}");
     }
+    let _ = writeln!(md);
     let _ = writeln!(md, "![learning curves](task13/learning_curves.png)\n");
 
     // Part 3: deployment check of the exported TD3 policy.
@@ -173,6 +173,7 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
             );
             let dep = out.join("deploy");
             for file in std::iter::once(&x.f32_file).chain(x.fixed_file.as_ref()) {
+                let file = &config.out.join(file);
                 let mut devices = vec![false];
                 if args.qemu {
                     devices.push(true);

@@ -105,9 +105,9 @@ pub fn run(args: Task13Args) -> anyhow::Result<()> {
             x.run,
             x.episode,
             100.0 * x.walk_rate,
-            x.f32_file.display(),
+            config.out.join(&x.f32_file).display(),
             match (&x.fixed_file, &x.fixed_failure) {
-                (Some(f), _) => f.display().to_string(),
+                (Some(f), _) => config.out.join(f).display().to_string(),
                 (None, why) => format!("no fixed-point file ({})", why.as_deref().unwrap_or("?")),
             }
         );

@@ -103,6 +103,18 @@ pub enum EnvError {
         /// Why it was refused.
         reason: String,
     },
+    /// The plant's resets offered fewer distinct initial states than evaluation asked for.
+    #[error(
+        "only {found} distinct initial states in {candidates} resets, {wanted} wanted: ask for fewer evaluation episodes"
+    )]
+    FewDistinctStarts {
+        /// Distinct starts asked for.
+        wanted: usize,
+        /// Distinct starts found.
+        found: usize,
+        /// Resets tried.
+        candidates: usize,
+    },
 }
 
 /// A plant: a reinforcement-learning environment with continuous observations and actions.

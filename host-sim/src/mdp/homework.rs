@@ -1009,6 +1009,7 @@ pub fn learning_curve(report: &HomeworkReport) -> Figure {
                 format!("optimal expected return (DP) {optimal:.2}"),
                 f64::from(optimal),
             )],
+            y_range: None,
         }
     };
     let main_rule = report

@@ -1,6 +1,6 @@
 //! Adam with MATLAB's gradient treatment (rlOptimizerOptions / rlRepresentationOptions).
 //!
-//! One step, in MATLAB's order (matlab-anchor §2.5):
+//! One step, in MATLAB's order (docs/references.md, "MATLAB's optimizer"):
 //! 1. L2 regularization: `g += L2RegularizationFactor * p` for every parameter;
 //! 2. gradient clipping, `GradientThresholdMethod = "l2norm"`: each parameter tensor (each weight
 //!    matrix, each bias vector) whose gradient has an L2 norm above `GradientThreshold` is scaled

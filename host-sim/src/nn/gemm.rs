@@ -1,5 +1,6 @@
-//! The one matrix product every layer uses, over the `gemm` crate (AVX-512 kernels when the CPU
-//! has them, chosen at run time; see docs/performance.md for the measurement behind the choice).
+//! The one matrix product every layer uses, over the `gemm` crate (its AVX-512 kernels when the
+//! CPU has them, else AVX2+FMA, chosen at run time: [`crate::machine::f32_kernel`]; see
+//! docs/performance.md for the measurement behind the choice).
 //!
 //! All matrices are row-major with a leading dimension (`ld`: elements between the starts of two
 //! rows), as in row-major BLAS. The call is single-threaded, so its result depends only on the
@@ -12,12 +13,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Precision {
-    /// f32 operands and sums (AVX-512 FMA through the `gemm` crate).
+    /// f32 operands and sums (the `gemm` crate's AVX-512 or AVX2 FMA kernels, as the CPU has).
     #[default]
     F32,
-    /// Operands rounded to bfloat16, sums in f32, on the AMX tile unit ([`super::amx`]): for
-    /// products whose three sizes are all at least [`BF16_MIN_SIZE`] (the hidden-to-hidden
-    /// layers); the rest stay f32.
+    /// Operands rounded to bfloat16, sums in f32, on the AMX tile unit (Intel Xeon 4th
+    /// generation or later): for products whose three sizes are all at least 16 (the
+    /// hidden-to-hidden layers); the rest stay f32.
     Bf16,
 }
 

@@ -22,6 +22,10 @@ pub struct EpisodeEval {
     pub steps: usize,
     /// The episode ended in a terminal state (a fall or a physics fault) before the time limit.
     pub fell: bool,
+    /// Fingerprint of the first observation ([`train::start_fingerprint`]): episodes with the
+    /// same one started from the same state. Absent from evaluations written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<u64>,
 }
 
 impl EpisodeEval {
@@ -78,6 +82,58 @@ impl CheckpointEval {
         let ts = self.sample_time;
         self.mean(|e| e.speed(ts))
     }
+
+    /// Distinct initial states among the episodes, or `None` for an evaluation that did not
+    /// record them.
+    pub fn distinct_starts(&self) -> Option<usize> {
+        let starts: Option<std::collections::HashSet<u64>> =
+            self.episodes.iter().map(|e| e.start).collect();
+        starts.map(|s| s.len())
+    }
+
+    /// 95 % confidence interval of the walk rate (Wilson score interval).
+    pub fn walk_rate_ci(&self) -> (f64, f64) {
+        let walked = self.episodes.iter().filter(|e| e.walked()).count();
+        wilson_95(walked, self.episodes.len())
+    }
+
+    /// 95 % confidence interval of the mean return (Student t, sample standard deviation); the
+    /// mean itself for fewer than two episodes.
+    pub fn mean_return_ci(&self) -> (f64, f64) {
+        let rets: Vec<f64> = self.episodes.iter().map(|e| e.ret).collect();
+        t_interval_95(&rets)
+    }
+}
+
+/// The 97.5 % normal quantile (two-sided 95 %).
+const Z_95: f64 = 1.959_963_984_540_054;
+
+/// Wilson score interval at 95 % for `successes` of `n` (Wilson 1927; the interval that stays
+/// inside [0, 1] and behaves at 0 and n successes). `(0, 1)` for `n = 0`.
+pub fn wilson_95(successes: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (k, n) = (successes as f64, n as f64);
+    let p = k / n;
+    let z2 = Z_95 * Z_95;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z_95 / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// Student t interval at 95 % for the mean of `values`.
+pub fn t_interval_95(values: &[f64]) -> (f64, f64) {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+    if n < 2 {
+        return (mean, mean);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let t = StudentsT::new(0.0, 1.0, (n - 1) as f64).map_or(Z_95, |d| d.inverse_cdf(0.975));
+    let half = t * (var / n as f64).sqrt();
+    (mean - half, mean + half)
 }
 
 /// Runs the greedy actor of `agent` for one episode per seed and records every episode. When
@@ -90,9 +146,11 @@ pub fn evaluate_episodes<E: Env + ?Sized>(
     mut record: Option<&mut Vec<f32>>,
 ) -> Result<Vec<EpisodeEval>, EnvError> {
     let limit = env.spec().max_steps;
+    let mut first = vec![0.0f32; env.spec().obs_dim()];
     seeds
         .iter()
         .map(|&seed| {
+            env.reset(seed, &mut first)?;
             let r = train::rollout(agent, env, seed, limit, record.as_deref_mut())?;
             Ok(EpisodeEval {
                 seed,
@@ -100,6 +158,7 @@ pub fn evaluate_episodes<E: Env + ?Sized>(
                 distance: r.distance,
                 steps: r.steps,
                 fell: r.fell,
+                start: Some(train::start_fingerprint(&first)),
             })
         })
         .collect()
@@ -116,6 +175,7 @@ mod tests {
             distance,
             steps,
             fell,
+            start: Some(steps as u64),
         }
     }
 
@@ -132,5 +192,29 @@ mod tests {
         assert!((eval.episodes[0].speed(0.025) - 0.3).abs() < 1e-12);
         assert!((eval.episodes[2].speed(0.025) - 0.5).abs() < 1e-12);
         assert!((eval.mean_distance() - 6.5 / 3.0).abs() < 1e-12);
+        // Two of the three episodes share a start (the fingerprint stands in for one).
+        assert_eq!(eval.distinct_starts(), Some(2));
+    }
+
+    #[test]
+    fn wilson_interval_matches_published_values_and_stays_in_range() {
+        // Newcombe (1998), Table I: 15 of 148 -> 0.0624 to 0.1605; 0 of 20 -> 0 to 0.1611.
+        let (lo, hi) = wilson_95(15, 148);
+        assert!(
+            (lo - 0.0624).abs() < 5e-5 && (hi - 0.1605).abs() < 5e-5,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson_95(0, 20);
+        assert!(lo == 0.0 && (hi - 0.1611).abs() < 5e-5, "{hi}");
+        let (lo, hi) = wilson_95(20, 20);
+        assert!((lo - 0.8389).abs() < 5e-5 && hi == 1.0, "{lo}");
+    }
+
+    #[test]
+    fn t_interval_uses_the_t_quantile() {
+        // n = 2: t(0.975, 1) = 12.706; mean 1, sample std sqrt(2), half width 12.706.
+        let (lo, hi) = t_interval_95(&[0.0, 2.0]);
+        assert!((hi - 1.0 - 12.7062).abs() < 1e-3 && (1.0 - lo - 12.7062).abs() < 1e-3);
+        assert_eq!(t_interval_95(&[3.0]), (3.0, 3.0));
     }
 }

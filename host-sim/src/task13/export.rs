@@ -6,7 +6,7 @@
 //! measured on held-out observations: further greedy episodes from other seeds, until at least
 //! [`HELD_OUT_OBSERVATIONS`] are recorded.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -15,7 +15,10 @@ use super::eval::{CheckpointEval, evaluate_episodes};
 use super::{RunRecord, Task13Config, algo_name};
 use crate::env::{EnvKind, make};
 use crate::policy::{self, ActorMetadata, QuantizeOptions, encode_f32};
-use crate::train::{self, ActorFile, RunFiles};
+use crate::train::{self, ActorFile};
+
+/// The exported files' folder in the study's output directory.
+pub const POLICIES: &str = "policies";
 
 /// Held-out observations the fixed-point error is measured on (at least).
 pub const HELD_OUT_OBSERVATIONS: usize = 10_000;
@@ -31,10 +34,10 @@ pub struct Exported {
     pub walk_rate: f64,
     /// Mean return of the checkpoint's evaluation.
     pub mean_return: f64,
-    /// The f32 policy file.
+    /// The f32 policy file, relative to the study's output directory.
     pub f32_file: PathBuf,
-    /// The fixed-point policy file (absent when quantization refused the actor: see
-    /// `fixed_failure`).
+    /// The fixed-point policy file, relative to the study's output directory (absent when
+    /// quantization refused the actor: see `fixed_failure`).
     pub fixed_file: Option<PathBuf>,
     /// Why there is no fixed-point file.
     pub fixed_failure: Option<String>,
@@ -64,16 +67,12 @@ fn best<'a>(
 
 /// Exports the best checkpoint of every algorithm into `OUT/policies/`.
 pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<Vec<Exported>> {
-    let dir = config.out.join("policies");
     let mut out = Vec::new();
     for &algorithm in &config.algorithms {
         let Some((run, eval)) = best(runs.iter().filter(|r| r.algorithm == algorithm)) else {
             continue;
         };
-        let ckpt = RunFiles {
-            dir: run.dir.clone(),
-        }
-        .checkpoint(eval.episode);
+        let ckpt = run.files(&config.out).checkpoint(eval.episode);
         let actor_path = ckpt.join("actor.json");
         let text = std::fs::read_to_string(&actor_path)
             .with_context(|| format!("reading {}", actor_path.display()))?;
@@ -96,18 +95,20 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
         let mut obs = Vec::new();
         let seeds: Vec<u64> = eval.episodes.iter().map(|e| e.seed).collect();
         evaluate_episodes(&mut agent, env.as_mut(), &seeds, Some(&mut obs))?;
-        // Held out: seeds after the evaluation seeds, episode by episode until enough.
+        // Held out: the evaluation seeds after those the evaluation looked at, episode by
+        // episode until enough.
         let mut held_out = Vec::new();
         let n_obs = env.spec().obs_dim();
-        let mut extra = seeds.len();
-        while held_out.len() < HELD_OUT_OBSERVATIONS * n_obs && extra < seeds.len() + 1000 {
+        let first = train::distinct_eval_seeds(env.as_mut(), seeds.len())?.scanned;
+        let mut extra = first;
+        while held_out.len() < HELD_OUT_OBSERVATIONS * n_obs && extra < first + 1000 {
             let seed = train::eval_seed(extra);
             evaluate_episodes(&mut agent, env.as_mut(), &[seed], Some(&mut held_out))?;
             extra += 1;
         }
         let base = format!("biped-{}-best", algo_name(algorithm));
-        let f32_file = dir.join(format!("{base}-f32.rlfp"));
-        crate::io::write_atomic(&f32_file, &f32_bytes)?;
+        let f32_file = Path::new(POLICIES).join(format!("{base}-f32.rlfp"));
+        crate::io::write_atomic(&config.out.join(&f32_file), &f32_bytes)?;
         let mut x = Exported {
             run: run.label(),
             episode: eval.episode,
@@ -130,8 +131,8 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
                 let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
                 let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
                 let error = policy::measure_error(&reference, &candidate, &held_out)?;
-                let fixed_file = dir.join(format!("{base}-fixed.rlfp"));
-                crate::io::write_atomic(&fixed_file, &quantized.bytes)?;
+                let fixed_file = Path::new(POLICIES).join(format!("{base}-fixed.rlfp"));
+                crate::io::write_atomic(&config.out.join(&fixed_file), &quantized.bytes)?;
                 x.fixed_file = Some(fixed_file);
                 x.fixed_bytes = quantized.bytes.len();
                 x.fixed_max_error_fraction = error.max_fraction_of_range;

@@ -44,7 +44,7 @@ pub enum BipedPreset {
     /// MATLAB's walking-biped example, unchanged (400-300 networks, batch 256, OU noise, ...).
     MatlabBiped,
     /// Smaller networks and batch, Gaussian exploration and a random warm-up: trains a walking
-    /// TD3 policy on 2 cores in a fraction of the time. Deviations: docs/results/task13.md.
+    /// TD3 policy on 2 cores in a fraction of the time. Deviations: docs/task13.md, "Presets".
     Fast,
 }
 
@@ -197,7 +197,7 @@ pub struct RunRecord {
     pub algorithm: Algorithm,
     /// The run seed.
     pub seed: u64,
-    /// The run directory.
+    /// The run directory, relative to the study's output directory (`runs/<label>`).
     pub dir: PathBuf,
     /// Training wall time, seconds, summed over the invocations that trained it.
     pub wall_seconds: f64,
@@ -216,6 +216,18 @@ impl RunRecord {
     pub fn label(&self) -> String {
         run_label(self.algorithm, self.seed)
     }
+
+    /// The run's files, in the study at `out`.
+    pub fn files(&self, out: &Path) -> RunFiles {
+        RunFiles {
+            dir: out.join(&self.dir),
+        }
+    }
+}
+
+/// A run's directory relative to its study.
+fn run_dir(label: &str) -> PathBuf {
+    Path::new("runs").join(label)
 }
 
 /// Directory name of a run.
@@ -257,6 +269,9 @@ pub struct Task13Outcome {
     pub exports: Vec<export::Exported>,
     /// Wall time of this invocation, seconds.
     pub wall_seconds: f64,
+    /// The report's observations ("What the numbers show"), one statement each.
+    #[serde(skip)]
+    pub observations: Vec<String>,
 }
 
 /// Trains, evaluates, exports and reports. Progress goes to `multi` (one bar per run).
@@ -315,13 +330,14 @@ pub fn run(
     });
 
     let exports = export::export_best(config, &runs)?;
-    let outcome = Task13Outcome {
+    let mut outcome = Task13Outcome {
         config: config.clone(),
         runs,
         exports,
         wall_seconds: t0.elapsed().as_secs_f64(),
+        observations: Vec::new(),
     };
-    report::write(&outcome)?;
+    outcome.observations = report::write(&outcome)?;
     Ok(outcome)
 }
 
@@ -334,7 +350,7 @@ fn train_and_evaluate(
     quiet: bool,
 ) -> anyhow::Result<RunRecord> {
     let label = run_label(algorithm, seed);
-    let dir = config.out.join("runs").join(&label);
+    let dir = config.out.join(run_dir(&label));
     let files = RunFiles { dir: dir.clone() };
     let run_config = run_config(
         config.preset,
@@ -372,16 +388,16 @@ fn train_and_evaluate(
         }
     };
 
-    // Evaluate every checkpoint on the same seeds (cached in eval/episode-N.json).
-    let seeds = train::eval_seeds(config.eval_episodes);
+    // Evaluate every checkpoint from the same distinct initial states (cached in
+    // eval/episode-N.json; a cache made from other seeds is evaluated again).
     let mut env = make(EnvKind::Biped)?;
+    let seeds = train::distinct_eval_seeds(env.as_mut(), config.eval_episodes)?.seeds;
     let sample_time = f64::from(env.spec().sample_time);
     let mut evals = Vec::new();
     for &episode in checkpoints {
         let cache = dir.join("eval").join(format!("episode-{episode}.json"));
-        if let Some(e) =
-            read_json::<CheckpointEval>(&cache).filter(|e| e.episodes.len() == seeds.len())
-        {
+        let same_seeds = |e: &CheckpointEval| e.episodes.iter().map(|x| x.seed).eq(seeds.clone());
+        if let Some(e) = read_json::<CheckpointEval>(&cache).filter(same_seeds) {
             evals.push(e);
             continue;
         }
@@ -399,7 +415,7 @@ fn train_and_evaluate(
     Ok(RunRecord {
         algorithm,
         seed,
-        dir,
+        dir: run_dir(&label),
         wall_seconds: timing.wall_seconds,
         summary,
         evals,
@@ -412,19 +428,24 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
     serde_json::from_str(&text).ok()
 }
 
-/// Reads a run's per-episode statistics: the stats of its last checkpoint.
+/// Reads a run's per-episode statistics up to its last checkpoint, from its `episodes.csv`
+/// (which a study commits; the checkpoints' binary files it does not need).
 pub fn read_stats(
+    out: &Path,
     run: &RunRecord,
     last_checkpoint: usize,
 ) -> anyhow::Result<Vec<train::EpisodeStats>> {
-    let path = RunFiles {
-        dir: run.dir.clone(),
+    let path = run.files(out).episodes_csv();
+    let mut stats = train::read_episode_log(&path)?;
+    if stats.len() < last_checkpoint {
+        bail!(
+            "{} has {} episodes, the study's last checkpoint is {last_checkpoint}",
+            path.display(),
+            stats.len()
+        );
     }
-    .checkpoint(last_checkpoint)
-    .join("stats.json");
-    let text =
-        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("decoding {}", path.display()))
+    stats.truncate(last_checkpoint);
+    Ok(stats)
 }
 
 #[cfg(test)]

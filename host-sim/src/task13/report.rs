@@ -13,9 +13,21 @@ use crate::nn::gemm::Precision;
 use crate::plot::{Figure, Panel, Series};
 use crate::train::EpisodeStats;
 
-/// MATLAB's seconds per training step in its biped example (DDPG, TD3; matlab-anchor §1.11).
+/// MATLAB's seconds per training step in its biped example (DDPG, TD3; docs/references.md, "MATLAB's biped comparison").
 pub const MATLAB_SECONDS_PER_STEP: [(Algorithm, f64); 2] =
     [(Algorithm::Ddpg, 0.11), (Algorithm::Td3, 0.12)];
+
+/// MATLAB's own DDPG vs TD3 comparison on its biped (`comparePerformance`, 5 seeds per agent):
+/// the mean over seeds of AverageReward (window 250) and EpisodeQ0 at these episodes, read from
+/// the saved runs that ship with the example (docs/references.md, "MATLAB's biped comparison").
+/// `(episode, DDPG AverageReward, DDPG Q0, TD3 AverageReward, TD3 Q0)`.
+pub const MATLAB_COMPARISON: [(usize, f64, f64, f64, f64); 5] = [
+    (600, 12.3, 22.6, 8.1, 8.0),
+    (1000, 62.9, 48.1, 26.2, 17.1),
+    (1200, 110.7, 56.2, 67.5, 25.7),
+    (1600, 125.8, 66.3, 137.3, 35.5),
+    (2000, 100.4, 71.4, 176.7, 43.6),
+];
 
 /// Mean and population standard deviation.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
@@ -86,8 +98,9 @@ struct AlgoData<'a> {
     q0: Curve,
 }
 
-/// Writes every report file into the study's output directory.
-pub fn write(outcome: &Task13Outcome) -> anyhow::Result<()> {
+/// Writes every report file into the study's output directory; returns the observations
+/// ("What the numbers show"), one statement each.
+pub fn write(outcome: &Task13Outcome) -> anyhow::Result<Vec<String>> {
     let cfg = &outcome.config;
     let out = &cfg.out;
     let checkpoints = cfg.checkpoint_list();
@@ -102,7 +115,7 @@ pub fn write(outcome: &Task13Outcome) -> anyhow::Result<()> {
             .collect();
         let stats = runs
             .iter()
-            .map(|r| read_stats(r, last))
+            .map(|r| read_stats(out, r, last))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let average_reward = Curve::of(&stats, |s| s.average_reward);
         let q0 = Curve::of(&stats, |s| s.episode_q0);
@@ -118,8 +131,10 @@ pub fn write(outcome: &Task13Outcome) -> anyhow::Result<()> {
     figures(outcome, &algos, &checkpoints)?;
     csv_files(outcome, &algos)?;
     crate::io::write_json_atomic(&out.join("summary.json"), outcome)?;
-    let md = markdown(outcome, &algos, &checkpoints);
-    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())
+    let notes = observations(outcome, &algos, &checkpoints);
+    let md = markdown(outcome, &algos, &checkpoints, &notes);
+    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    Ok(notes)
 }
 
 fn figures(
@@ -143,6 +158,7 @@ fn figures(
                 .map(|a| a.average_reward.series(algo_title(a.algorithm)))
                 .collect(),
             hlines: Vec::new(),
+            y_range: None,
         },
         Panel {
             title: "EpisodeQ0 (critic's estimate at the first observation), mean +- std".into(),
@@ -153,64 +169,77 @@ fn figures(
                 .map(|a| a.q0.series(algo_title(a.algorithm)))
                 .collect(),
             hlines: Vec::new(),
+            y_range: None,
         },
     ]);
     curves.save(&cfg.out.join("learning_curves.png"))?;
 
-    let per_ckpt = |f: &dyn Fn(&super::eval::CheckpointEval) -> f64| -> Vec<Series> {
-        algos
-            .iter()
-            .map(|a| {
-                let pts: Vec<(f64, f64, f64)> = checkpoints
-                    .iter()
-                    .map(|&c| {
-                        let v: Vec<f64> = a
-                            .runs
+    // `range` bounds the band where the statistic cannot leave it (a fraction in [0, 1]).
+    let per_ckpt =
+        |f: &dyn Fn(&super::eval::CheckpointEval) -> f64, range: (f64, f64)| -> Vec<Series> {
+            algos
+                .iter()
+                .map(|a| {
+                    let pts: Vec<(f64, f64, f64)> = checkpoints
+                        .iter()
+                        .map(|&c| {
+                            let v: Vec<f64> = a
+                                .runs
+                                .iter()
+                                .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
+                                .map(f)
+                                .collect();
+                            let (m, s) = mean_std(&v);
+                            (c as f64, m, s)
+                        })
+                        .collect();
+                    Series {
+                        label: algo_title(a.algorithm).to_string(),
+                        points: pts.iter().map(|&(x, m, _)| (x, m)).collect(),
+                        band: pts
                             .iter()
-                            .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
-                            .map(f)
-                            .collect();
-                        let (m, s) = mean_std(&v);
-                        (c as f64, m, s)
-                    })
-                    .collect();
-                Series {
-                    label: algo_title(a.algorithm).to_string(),
-                    points: pts.iter().map(|&(x, m, _)| (x, m)).collect(),
-                    band: pts.iter().map(|&(x, m, s)| (x, m - s, m + s)).collect(),
-                    markers: true,
-                }
-            })
-            .collect()
-    };
+                            .map(|&(x, m, s)| (x, (m - s).max(range.0), (m + s).min(range.1)))
+                            .collect(),
+                        markers: true,
+                    }
+                })
+                .collect()
+        };
     let evals = Figure::stacked(vec![
         Panel {
             title: format!(
-                "Greedy evaluation at the checkpoints: mean return over {} episodes, mean +- std over seeds",
+                "Greedy evaluation return ({} episodes per checkpoint), mean +- std over seeds",
                 cfg.eval_episodes
             ),
             x_label: "training episodes".into(),
             y_label: "return".into(),
-            series: per_ckpt(&|e| e.mean_return()),
+            series: per_ckpt(&|e| e.mean_return(), UNBOUNDED),
             hlines: Vec::new(),
+            y_range: None,
         },
         Panel {
             title: "Distance walked in 10 s (m)".into(),
             x_label: "training episodes".into(),
             y_label: "distance, m".into(),
-            series: per_ckpt(&|e| e.mean_distance()),
+            series: per_ckpt(&|e| e.mean_distance(), UNBOUNDED),
             hlines: vec![(format!("{WALK_DISTANCE_M} m"), WALK_DISTANCE_M)],
+            y_range: None,
         },
         Panel {
             title: "Fall rate".into(),
             x_label: "training episodes".into(),
             y_label: "fraction of episodes".into(),
-            series: per_ckpt(&|e| e.fall_rate()),
+            series: per_ckpt(&|e| e.fall_rate(), (0.0, 1.0)),
             hlines: Vec::new(),
+            y_range: Some(-0.05..1.05 + FRACTION_LEGEND_ROOM),
         },
     ]);
     evals.save(&cfg.out.join("checkpoints.png"))
 }
+
+const UNBOUNDED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
+/// Room above a fraction's 0..1 axis for the legend (two entries).
+const FRACTION_LEGEND_ROOM: f64 = 0.25;
 
 fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<()> {
     let out = &outcome.config.out;
@@ -272,6 +301,28 @@ fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<
     crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())
 }
 
+/// How many distinct initial states the evaluation episodes started from.
+fn starts_line(outcome: &Task13Outcome) -> String {
+    let counts: Option<Vec<usize>> = outcome
+        .runs
+        .iter()
+        .flat_map(|r| &r.evals)
+        .map(|e| e.distinct_starts())
+        .collect();
+    match counts.as_deref() {
+        Some([first, rest @ ..]) if rest.iter().all(|c| c == first) => {
+            format!("{first} distinct initial states")
+        }
+        Some(c) if !c.is_empty() => format!(
+            "{} to {} distinct initial states",
+            c.iter().min().unwrap_or(&0),
+            c.iter().max().unwrap_or(&0)
+        ),
+        Some(_) => "no evaluations".to_string(),
+        None => "distinct initial states not recorded".to_string(),
+    }
+}
+
 /// How many of the runs this invocation trained, and how many at a time.
 fn trained_line(outcome: &Task13Outcome) -> String {
     let total = outcome.runs.len();
@@ -296,7 +347,12 @@ fn fmt_pm(values: &[f64], digits: usize) -> String {
     format!("{m:.digits$} +- {s:.digits$}")
 }
 
-fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usize]) -> String {
+fn markdown(
+    outcome: &Task13Outcome,
+    algos: &[AlgoData<'_>],
+    checkpoints: &[usize],
+    notes: &[String],
+) -> String {
     let cfg = &outcome.config;
     let mut md = String::new();
     let _ = writeln!(md, "# Task 13: DDPG vs TD3 on the rlfc walking biped\n");
@@ -304,7 +360,7 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
     let _ = writeln!(
         md,
         "Preset `{}`{}, {} episodes per run, checkpoints at {:?}, seeds {:?}, {} greedy evaluation \
-         episodes per checkpoint (the same seeds for every checkpoint). {} Machine: {}. Wall \
+         episodes per checkpoint ({}; the same for every checkpoint). {} Machine: {}. Wall \
          time of this invocation: {:.0} s.\n",
         cfg.preset.name(),
         match cfg.precision {
@@ -315,6 +371,7 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
         checkpoints,
         cfg.seeds,
         cfg.eval_episodes,
+        starts_line(outcome),
         trained_line(outcome),
         machine(),
         outcome.wall_seconds
@@ -322,7 +379,9 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
     let _ = writeln!(
         md,
         "Walking means covering at least {WALK_DISTANCE_M} m in the 10 s episode without falling. \
-         Speed is distance over the time the biped was up.\n"
+         Speed is distance over the time the biped was up. Per run: mean return +- std over the \
+         evaluation episodes with its 95 % confidence interval (Student t), and the walk rate \
+         with its 95 % Wilson interval.\n"
     );
 
     // Training speed.
@@ -366,7 +425,7 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
         let _ = writeln!(md, "### After {c} episodes\n");
         let _ = writeln!(
             md,
-            "| run | mean return | distance, m | fall rate | walk rate | speed, m/s |\n|---|---|---|---|---|---|"
+            "| run | mean return [95 % CI] | distance, m | fall rate | walk rate [95 % CI] | speed, m/s |\n|---|---|---|---|---|---|"
         );
         for a in algos {
             let mut rets = Vec::new();
@@ -379,14 +438,18 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
                     continue;
                 };
                 let rs: Vec<f64> = e.episodes.iter().map(|x| x.ret).collect();
+                let (rl, rh) = e.mean_return_ci();
+                let (wl, wh) = e.walk_rate_ci();
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {:.2} | {:.0} % | {:.0} % | {:.3} |",
+                    "| {} | {} [{rl:.1}, {rh:.1}] | {:.2} | {:.0} % | {:.0} % [{:.0}, {:.0}] | {:.3} |",
                     r.label(),
                     fmt_pm(&rs, 1),
                     e.mean_distance(),
                     100.0 * e.fall_rate(),
                     100.0 * e.walk_rate(),
+                    100.0 * wl,
+                    100.0 * wh,
                     e.mean_speed()
                 );
                 rets.push(e.mean_return());
@@ -413,9 +476,11 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
         "![learning curves](learning_curves.png)\n\n![checkpoints](checkpoints.png)\n"
     );
 
+    matlab_table(&mut md, algos);
+
     // Observations.
     let _ = writeln!(md, "## What the numbers show\n");
-    for line in observations(outcome, algos, checkpoints) {
+    for line in notes {
         let _ = writeln!(md, "- {line}");
     }
     let _ = writeln!(md);
@@ -469,6 +534,53 @@ fn markdown(outcome: &Task13Outcome, algos: &[AlgoData<'_>], checkpoints: &[usiz
     md
 }
 
+/// The seed means of AverageReward and EpisodeQ0 beside MATLAB's at the episodes MATLAB
+/// reports, for the episodes this study reached.
+fn matlab_table(md: &mut String, algos: &[AlgoData<'_>]) {
+    let at = |a: Option<&AlgoData<'_>>, e: usize| {
+        a.and_then(|a| {
+            let avg = a.average_reward.points.get(e - 1)?;
+            let q0 = a.q0.points.get(e - 1)?;
+            Some(format!("{:.1} +- {:.1} / {:.1}", avg.1, avg.2, q0.1))
+        })
+    };
+    let of = |algorithm| algos.iter().find(|a| a.algorithm == algorithm);
+    let (ddpg, td3) = (of(Algorithm::Ddpg), of(Algorithm::Td3));
+    let rows: Vec<String> = MATLAB_COMPARISON
+        .iter()
+        .filter_map(|&(e, dm, dq, tm, tq)| {
+            let (d, t) = (at(ddpg, e), at(td3, e));
+            (d.is_some() || t.is_some()).then(|| {
+                let dash = || "-".to_string();
+                format!(
+                    "| {e} | {} | {dm:.1} / {dq:.1} | {} | {tm:.1} / {tq:.1} |",
+                    d.unwrap_or_else(dash),
+                    t.unwrap_or_else(dash)
+                )
+            })
+        })
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "## Against MATLAB's example\n");
+    let _ = writeln!(
+        md,
+        "AverageReward (mean +- std over seeds) / EpisodeQ0 (mean), here and in MATLAB's own \
+         comparison (3-D Simscape biped, 5 seeds per agent, means; docs/references.md). The \
+         plants differ (planar rapier2d here), so agreement is in the shape and the ordering, \
+         not the digits.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| episode | DDPG here | DDPG MATLAB | TD3 here | TD3 MATLAB |\n|---|---|---|---|---|"
+    );
+    for row in rows {
+        let _ = writeln!(md, "{row}");
+    }
+    let _ = writeln!(md);
+}
+
 fn file_name(p: &std::path::Path) -> String {
     p.file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
@@ -482,17 +594,7 @@ fn matlab_per_step(algorithm: Algorithm) -> f64 {
 }
 
 fn machine() -> String {
-    let cores = std::thread::available_parallelism().map_or(0, usize::from);
-    let model = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|s| s.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    format!("{cores} cores, {model}")
+    crate::machine::summary()
 }
 
 /// Statements computed from the results; each names the numbers behind it.
@@ -548,14 +650,16 @@ fn observations(
             .map(|e| e.mean_return())
             .collect()
     };
-    let mut a_higher = 0;
+    let (mut a_higher, mut ties) = (0, 0);
     let mut clear = 0;
     let mut parts = Vec::new();
     for &c in checkpoints {
         let (ma, sa) = mean_std(&at(a, c));
         let (mb, sb) = mean_std(&at(b, c));
-        if ma > mb {
-            a_higher += 1;
+        match ma.partial_cmp(&mb) {
+            Some(std::cmp::Ordering::Greater) => a_higher += 1,
+            Some(std::cmp::Ordering::Less) => {}
+            _ => ties += 1,
         }
         if (ma - mb).abs() > sa.max(sb) {
             clear += 1;
@@ -568,8 +672,14 @@ fn observations(
     } else {
         " (one seed: no spread over seeds to compare the difference with)".to_string()
     };
+    let b_higher = checkpoints.len() - a_higher - ties;
+    let tied = match ties {
+        0 => String::new(),
+        t => format!(", equal at {t}"),
+    };
     out.push(format!(
-        "Greedy evaluation return {ta} vs {tb} ({}): {ta} is higher at {a_higher} of {n} checkpoints{spread}.",
+        "Greedy evaluation return {ta} vs {tb} ({}): {ta} is higher at {a_higher} and {tb} at \
+         {b_higher} of {n} checkpoints{tied}{spread}.",
         parts.join(", ")
     ));
 
@@ -592,12 +702,26 @@ fn observations(
         };
         let (sda, da) = steadiness(a);
         let (sdb, db) = steadiness(b);
-        let steadier = if sda + da < sdb + db { ta } else { tb };
-        out.push(format!(
-            "{steadier} is the steadier: at {c} episodes the evaluation return varies by {sda:.1} ({ta}) \
-             and {sdb:.1} ({tb}) across seeds (std), and AverageReward ends {da:.1} ({ta}) and {db:.1} \
-             ({tb}) below each run's own peak (mean over seeds)."
-        ));
+        let fall = format!(
+            "AverageReward ends {da:.1} ({ta}) and {db:.1} ({tb}) below each run's own peak (mean \
+             over seeds)"
+        );
+        // A spread over seeds needs two seeds per agent; a ranking needs a difference.
+        if a.runs.len() < 2 || b.runs.len() < 2 {
+            out.push(format!(
+                "Steadiness across seeds is not measured: it needs at least two seeds per agent. {fall}."
+            ));
+        } else {
+            let verdict = match (sda + da).partial_cmp(&(sdb + db)) {
+                Some(std::cmp::Ordering::Less) => format!("{ta} is the steadier"),
+                Some(std::cmp::Ordering::Greater) => format!("{tb} is the steadier"),
+                _ => "Neither is the steadier".to_string(),
+            };
+            out.push(format!(
+                "{verdict}: at {c} episodes the evaluation return varies by {sda:.1} ({ta}) and \
+                 {sdb:.1} ({tb}) across seeds (std), and {fall}."
+            ));
+        }
     }
 
     // More training: first to last checkpoint.

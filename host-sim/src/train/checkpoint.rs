@@ -331,6 +331,56 @@ fn csv(stats: &[EpisodeStats]) -> String {
     text
 }
 
+/// Reads an `episodes.csv` back into the statistics it was written from (every number is written
+/// in Rust's shortest round-trip form, so the values are the same bits). A last line without its
+/// newline (a run killed while appending) is left out.
+pub fn read_episode_log(path: &Path) -> Result<Vec<EpisodeStats>, CheckpointError> {
+    let text = std::fs::read_to_string(path).map_err(|error| CheckpointError::Read {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let bad = |line: usize, reason: String| CheckpointError::Decode {
+        path: path.to_path_buf(),
+        reason: format!("line {line}: {reason}"),
+    };
+    let Some(body) = text.strip_prefix(CSV_HEADER) else {
+        return Err(bad(1, "not the episode log's header".into()));
+    };
+    let complete = &body[..body.rfind('\n').map_or(0, |i| i + 1)];
+    complete
+        .lines()
+        .enumerate()
+        .map(|(i, line)| parse_csv_line(line).map_err(|reason| bad(i + 2, reason)))
+        .collect()
+}
+
+fn parse_csv_line(line: &str) -> Result<EpisodeStats, String> {
+    let fields: Vec<&str> = line.split(',').collect();
+    let [ep, rew, steps, avg, avg_steps, total, q0, disc, eval, dist] = fields[..] else {
+        return Err(format!("{} fields, 10 expected", fields.len()));
+    };
+    fn num<T: std::str::FromStr>(name: &str, text: &str) -> Result<T, String> {
+        text.parse()
+            .map_err(|_| format!("{name} is {text:?}, not a number"))
+    }
+    Ok(EpisodeStats {
+        episode: num("episode", ep)?,
+        episode_reward: num("episode_reward", rew)?,
+        episode_steps: num("episode_steps", steps)?,
+        average_reward: num("average_reward", avg)?,
+        average_steps: num("average_steps", avg_steps)?,
+        total_agent_steps: num("total_agent_steps", total)?,
+        episode_q0: num("episode_q0", q0)?,
+        discounted_return: num("discounted_return", disc)?,
+        eval_return: if eval.is_empty() {
+            None
+        } else {
+            Some(num("eval_return", eval)?)
+        },
+        distance: num("distance", dist)?,
+    })
+}
+
 /// `episodes.csv`, appended one line per episode. Opening rewrites it (atomically) from the
 /// statistics of the state the run starts from, so a resumed run drops lines written after its
 /// resume state.
@@ -389,6 +439,7 @@ pub fn learning_curve(config: &RunConfig, stats: &[EpisodeStats]) -> Figure {
             ),
         ],
         hlines: Vec::new(),
+        y_range: None,
     };
     if !evals.is_empty() {
         rewards.series.push(Series {
@@ -409,6 +460,44 @@ pub fn learning_curve(config: &RunConfig, stats: &[EpisodeStats]) -> Figure {
             Series::line("actual discounted return", xy(&|s| s.discounted_return)),
         ],
         hlines: Vec::new(),
+        y_range: None,
     };
     Figure::stacked(vec![rewards, q0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stats(episode: usize, eval: Option<f64>) -> EpisodeStats {
+        EpisodeStats {
+            episode,
+            episode_reward: 0.1 + episode as f64 / 3.0,
+            episode_steps: 37 * episode,
+            average_reward: -1.0 / 7.0,
+            average_steps: 40.5,
+            total_agent_steps: 80 * episode as u64,
+            episode_q0: f64::from(0.1f32),
+            discounted_return: -4.941796378029015,
+            eval_return: eval,
+            distance: f64::from(-0.185_649_02f32),
+        }
+    }
+
+    #[test]
+    fn the_episode_log_reads_back_bit_for_bit_without_a_torn_last_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("episodes.csv");
+        let written = vec![stats(1, None), stats(2, Some(-123.456)), stats(3, None)];
+        let mut text = csv(&written);
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(read_episode_log(&path).unwrap(), written);
+        // A line cut short by a kill is not an episode.
+        text.push_str("4,1.5,3");
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(read_episode_log(&path).unwrap(), written);
+        std::fs::write(&path, text.replace("\n2,", "\n2,x")).unwrap();
+        let err = read_episode_log(&path).unwrap_err().to_string();
+        assert!(err.contains("line 3") && err.contains("episode"), "{err}");
+    }
 }

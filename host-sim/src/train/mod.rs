@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 pub use checkpoint::{
     ActorFile, ActorLayer, AgentFile, CheckpointError, learning_curve, load_agent, load_resume,
-    policy_file,
+    policy_file, read_episode_log,
 };
 pub use options::{RunConfig, StopCriterion, TrainOptions};
 
@@ -166,6 +166,58 @@ pub fn eval_seeds(n: usize) -> Vec<u64> {
 /// The `i`-th evaluation seed (`eval_seeds(n)` is the first `n`).
 pub fn eval_seed(i: usize) -> u64 {
     splitmix64(0x5EED_E7A1 + i as u64)
+}
+
+/// Evaluation seeds whose episodes start from pairwise distinct initial states.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistinctStarts {
+    /// The seeds, in [`eval_seed`] order.
+    pub seeds: Vec<u64>,
+    /// Candidates looked at: `eval_seed(0..scanned)`; seeds from `scanned` on were not used.
+    pub scanned: usize,
+}
+
+/// The first `n` of [`eval_seed`]`(0), eval_seed(1), ...` whose first observations differ from
+/// every earlier one's in at least one bit, so that no two evaluation episodes of a
+/// deterministic policy repeat each other. (The biped's reset, like MATLAB's, returns the exact
+/// rest pose with probability 1/2: of 20 plain seeds about 10 are that one episode.) Fails when
+/// the plant offers fewer than `n` distinct starts in `64 n + 64` candidates.
+pub fn distinct_eval_seeds<E: Env + ?Sized>(
+    env: &mut E,
+    n: usize,
+) -> Result<DistinctStarts, EnvError> {
+    let mut obs = vec![0.0f32; env.spec().obs_dim()];
+    let mut seen = std::collections::HashSet::new();
+    let mut seeds = Vec::with_capacity(n);
+    let limit = 64 * n + 64;
+    let mut i = 0;
+    while seeds.len() < n {
+        if i == limit {
+            return Err(EnvError::FewDistinctStarts {
+                wanted: n,
+                found: seeds.len(),
+                candidates: limit,
+            });
+        }
+        let seed = eval_seed(i);
+        env.reset(seed, &mut obs)?;
+        if seen.insert(start_fingerprint(&obs)) {
+            seeds.push(seed);
+        }
+        i += 1;
+    }
+    Ok(DistinctStarts { seeds, scanned: i })
+}
+
+/// The bits of a first observation, as one number (FNV-1a over the f32 bit patterns): equal
+/// starts give equal fingerprints.
+pub fn start_fingerprint(obs: &[f32]) -> u64 {
+    obs.iter().fold(0xcbf2_9ce4_8422_2325, |h, x| {
+        x.to_bits()
+            .to_le_bytes()
+            .iter()
+            .fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    })
 }
 
 fn splitmix64(x: u64) -> u64 {

@@ -63,7 +63,7 @@ pub struct TrainOptions {
 }
 
 impl Default for TrainOptions {
-    /// MATLAB's biped example training options (matlab-anchor §1.10): 2000 episodes, window
+    /// MATLAB's biped example training options (docs/references.md, "MATLAB's biped training options"): 2000 episodes, window
     /// 250. The example's `StopTrainingCriteria = "EpisodeCount"` at 2000 equals stopping at
     /// `MaxEpisodes`, written here as `None` so that `--max-episodes` alone extends a run.
     fn default() -> Self {
