@@ -2,6 +2,7 @@
 //! average reward). When stderr is not a terminal (CI, a log file), a plain line is printed at
 //! most every few seconds instead, so background runs still show progress in their logs.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -16,10 +17,16 @@ struct PlainLog {
     label: String,
     unit: String,
     len: u64,
-    start: Instant,
     last: Instant,
     every: Duration,
+    /// `(time, position)` of the updates in the last [`RATE_WINDOW`] (the oldest kept as the
+    /// window's start): the rate follows recent work, so the ETA rises as units grow longer
+    /// (episodes do as a policy learns to stay up) and a resumed run's earlier units do not count.
+    recent: VecDeque<(Instant, u64)>,
 }
+
+/// How far back the plain log's rate looks.
+const RATE_WINDOW: Duration = Duration::from_secs(60);
 
 impl Progress {
     /// A bar for `len` units named `unit` ("episodes"), labelled `label` ("td3 seed 0").
@@ -34,7 +41,7 @@ impl Progress {
             },
         );
         let template = format!(
-            "{{prefix:>12}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{per_sec}}, ETA {{eta}}) {{msg}}"
+            "{{prefix:>12}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{per_sec}}, ETA ~{{eta}}) {{msg}}"
         );
         if let Ok(style) = ProgressStyle::with_template(&template) {
             bar.set_style(style.progress_chars("=> "));
@@ -45,9 +52,9 @@ impl Progress {
             label: label.to_string(),
             unit: unit.to_string(),
             len,
-            start: now,
             last: now,
             every: Duration::from_secs(10),
+            recent: VecDeque::new(),
         });
         Self { bar, plain }
     }
@@ -76,18 +83,28 @@ impl Progress {
         self.bar.set_position(pos);
         if let Some(p) = &mut self.plain {
             let now = Instant::now();
-            if now.duration_since(p.last) >= p.every || pos >= p.len {
+            p.recent.push_back((now, pos));
+            while p.recent.len() > 2
+                && p.recent
+                    .get(1)
+                    .is_some_and(|&(t, _)| now - t >= RATE_WINDOW)
+            {
+                p.recent.pop_front();
+            }
+            let first = p.recent.front().copied().unwrap_or((now, pos));
+            // The first update is where this invocation started (a resumed run's position).
+            if p.recent.len() > 1 && (now.duration_since(p.last) >= p.every || pos >= p.len) {
                 p.last = now;
-                let secs = now.duration_since(p.start).as_secs_f64();
-                let rate = pos as f64 / secs.max(1e-9);
+                let secs = now.duration_since(first.0).as_secs_f64();
+                let rate = pos.saturating_sub(first.1) as f64 / secs.max(1e-9);
                 let eta = if rate > 0.0 {
-                    (p.len.saturating_sub(pos)) as f64 / rate
+                    format!("~{:.0} s", (p.len.saturating_sub(pos)) as f64 / rate)
                 } else {
-                    f64::NAN
+                    "unknown".to_string()
                 };
                 eprintln!(
-                    "{}: {pos}/{} {} ({rate:.1}/s, ETA {eta:.0} s) {msg}",
-                    p.label, p.len, p.unit
+                    "{}: {pos}/{} {} ({rate:.2}/s over the last {:.0} s, ETA {eta}) {msg}",
+                    p.label, p.len, p.unit, secs
                 );
             }
         }

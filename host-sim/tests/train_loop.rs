@@ -251,7 +251,7 @@ fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     run(&tiny(Algorithm::Td3, 2), &dir, Start::Fresh);
-    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfc")).unwrap();
+    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfp")).unwrap();
     assert_eq!((policy.observations(), policy.actions()), (3, 1));
     let (_, mut agent) = load_agent(&dir.join("agent.bin")).unwrap();
     let obs: Vec<f32> = (0..300)
@@ -289,7 +289,7 @@ fn the_loop_trains_the_biped_with_the_matlab_preset() {
     let stats: Vec<train::EpisodeStats> =
         serde_json::from_slice(&read(&dir.join("checkpoints/episode-1/stats.json"))).unwrap();
     assert!(stats[0].episode_steps <= 40 && stats[0].episode_q0.is_finite());
-    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfc")).unwrap();
+    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfp")).unwrap();
     let spec = env.spec();
     assert_eq!(
         (policy.observations(), policy.actions()),

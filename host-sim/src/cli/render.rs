@@ -17,7 +17,7 @@ pub struct RenderArgs {
     /// Scripted controller: `stand` (PD posture), `zero` (no torque) or `random`.
     #[arg(long, required_unless_present = "policy", conflicts_with = "policy")]
     pub controller: Option<String>,
-    /// A trained policy file (`.rlfc`) to run instead of a scripted controller.
+    /// A trained policy file (`.rlfp`) to run instead of a scripted controller.
     #[arg(long)]
     pub policy: Option<PathBuf>,
     /// Directory for the GIF, PNG, CSV and JSON files (created if missing).
@@ -236,7 +236,7 @@ mod tests {
 
     fn write_actor(dir: &std::path::Path, sizes: &[usize]) -> std::path::PathBuf {
         let bytes = encode_f32(&random_actor(sizes, InitStyle::Trained, 5)).expect("encodes");
-        let path = dir.join("actor.rlfc");
+        let path = dir.join("actor.rlfp");
         std::fs::write(&path, bytes).expect("written");
         path
     }

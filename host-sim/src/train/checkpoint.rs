@@ -158,7 +158,7 @@ impl ActorFile {
     }
 }
 
-/// The f32 policy file (`policy.rlfc`, format of [`rlfc_core::policy`]) of the actor in `state`,
+/// The f32 policy file (`policy.rlfp`, format of [`rlfc_core::policy`]) of the actor in `state`,
 /// with the run's plant names, algorithm, episode count and seed in its metadata.
 pub fn policy_file(
     config: &RunConfig,
@@ -180,7 +180,7 @@ pub fn policy_file(
     encode_f32(&ActorFile::from_actor(actor).to_policy_desc(metadata))
 }
 
-/// Writes `policy.rlfc` into `dir`. A policy the file format cannot hold (e.g. more layers than
+/// Writes `policy.rlfp` into `dir`. A policy the file format cannot hold (e.g. more layers than
 /// it takes) is reported on stderr and skipped: it must not end a long training run.
 fn write_policy(
     dir: &Path,
@@ -188,9 +188,9 @@ fn write_policy(
     spec: Option<&crate::env::EnvSpec>,
 ) -> anyhow::Result<()> {
     match policy_file(&state.config, &state.agent.actor, state.stats.len(), spec) {
-        Ok(bytes) => write_atomic(&dir.join("policy.rlfc"), &bytes),
+        Ok(bytes) => write_atomic(&dir.join("policy.rlfp"), &bytes),
         Err(e) => {
-            eprintln!("warning: no policy.rlfc in {}: {e}", dir.display());
+            eprintln!("warning: no policy.rlfp in {}: {e}", dir.display());
             Ok(())
         }
     }

@@ -7,7 +7,7 @@
 //!
 //! Output directory: `options.json` (the resolved options), `episodes.csv`, `summary.json`,
 //! `learning_curve.png`, `actor.json` (the final actor, row-major `[out][in]` layers),
-//! `policy.rlfc` (the actor as an f32 policy file, `rlfc_core::policy`), `agent.bin`,
+//! `policy.rlfp` (the actor as an f32 policy file, `rlfc_core::policy`), `agent.bin`,
 //! `checkpoints/episode-N/` (at the requested counts), `resume/state.bin` (exact resume).
 
 mod checkpoint;
