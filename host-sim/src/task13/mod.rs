@@ -109,7 +109,7 @@ pub fn run_config(
     t.checkpoints = checkpoints.to_vec();
     t.resume_every_secs = 120.0;
     // The replay buffer goes into the resume state in both presets, so that a resumed or
-    // extended run is the uninterrupted one bit for bit; it grows with use, to 264 MB at the
+    // extended run is the uninterrupted one bit for bit; it grows with use, to 232 MB at the
     // MATLAB preset's 1e6 transitions.
     t.resume_with_replay = true;
     config
