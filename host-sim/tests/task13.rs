@@ -1,10 +1,13 @@
 //! `rlfc task13` end to end on a tiny budget: training, checkpoints, evaluation, export, report,
-//! and a second invocation that resumes (trains nothing again) and reproduces the numbers.
+//! and a second invocation that resumes (trains nothing again) and reproduces the numbers; and
+//! the same study trained one run per invocation and merged (the job-array route without Slurm:
+//! tests/slurm_study.rs runs it through Slurm).
 
 use indicatif::MultiProgress;
 use rlfc_host_sim::agent::Algorithm;
 use rlfc_host_sim::policy::LoadedPolicy;
 use rlfc_host_sim::task13::{self, BipedPreset, Task13Config};
+use rlfc_host_sim::train::Start;
 
 fn config(out: &std::path::Path) -> Task13Config {
     Task13Config {
@@ -18,6 +21,7 @@ fn config(out: &std::path::Path) -> Task13Config {
         out: out.to_path_buf(),
         command: "rlfc task13 --episodes 6 (test)".into(),
         precision: rlfc_host_sim::nn::gemm::Precision::F32,
+        resume_every_episodes: 0,
     }
 }
 
@@ -107,4 +111,57 @@ fn bad_requests_are_refused_with_a_message() {
     cfg.checkpoints = vec![3];
     cfg.seeds.clear();
     assert!(task13::run(&cfg, &MultiProgress::new(), true).is_err());
+}
+
+#[test]
+fn runs_trained_one_per_invocation_merge_into_the_study_of_one_invocation() {
+    let single = tempfile::tempdir().unwrap();
+    task13::run(&config(single.path()), &MultiProgress::new(), true).unwrap();
+
+    let split = tempfile::tempdir().unwrap();
+    let cfg = config(split.path());
+    let merge = || task13::merge(&cfg, &MultiProgress::new(), true);
+    let err = merge().unwrap_err().to_string();
+    assert!(
+        err.contains("2 of the 2 runs") && err.contains("ddpg-seed7 (array task 0, not started)"),
+        "{err}"
+    );
+    let err = task13::run_one(&cfg, "td3-seed8", &MultiProgress::new(), true).unwrap_err();
+    assert!(err.to_string().contains("ddpg-seed7, td3-seed7"), "{err}");
+
+    // One run: only its own directory is written.
+    let one = task13::run_one(&cfg, "td3-seed7", &MultiProgress::new(), true).unwrap();
+    assert_eq!(one.start, Some(Start::Fresh));
+    let names = |d: &std::path::Path| -> Vec<String> {
+        let mut n: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        n.sort();
+        n
+    };
+    assert_eq!(names(split.path()), ["runs"]);
+    assert_eq!(names(&split.path().join("runs")), ["td3-seed7"]);
+    let err = merge().unwrap_err().to_string();
+    assert!(err.contains("1 of the 2 runs"), "{err}");
+
+    task13::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
+    let again = task13::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
+    assert_eq!(again.start, None, "a finished run is not trained again");
+    let merged = merge().unwrap();
+    assert!(merged.runs.iter().all(|r| !r.trained_now));
+
+    for file in [
+        "checkpoints.csv",
+        "evaluations.csv",
+        "curves.csv",
+        "learning_curves.png",
+        "checkpoints.png",
+        "policies/biped-ddpg-best-f32.rlfp",
+        "policies/biped-td3-best-fixed.rlfp",
+        "runs/td3-seed7/agent.bin",
+    ] {
+        let read = |d: &std::path::Path| std::fs::read(d.join(file)).unwrap();
+        assert!(read(single.path()) == read(split.path()), "{file} differs");
+    }
 }

@@ -120,6 +120,7 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
         out: out.join("task13"),
         command: super::task13::command_line(),
         precision: Precision::F32,
+        resume_every_episodes: 0,
     };
     let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
     let _ = writeln!(md, "## Task 13: DDPG vs TD3 on the walking biped\n");

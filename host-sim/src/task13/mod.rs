@@ -14,9 +14,15 @@
 //!
 //! A run that was interrupted resumes from its last resume state when the same command is given
 //! again; a finished run is not trained again.
+//!
+//! The runs are independent, so a study also runs one run per process: [`run_one`] trains and
+//! evaluates one run and writes only its `runs/<run>/` directory, and [`merge`] exports and
+//! reports from the finished runs without training (the same files as [`run`]). [`plan`] writes
+//! these as a Slurm job array.
 
 pub mod eval;
 pub mod export;
+pub mod plan;
 pub mod report;
 
 use std::path::{Path, PathBuf};
@@ -107,7 +113,7 @@ pub fn run_config(
     t.score_averaging_window_length = 250.min(episodes.max(1));
     t.eval_every_episodes = 0;
     t.checkpoints = checkpoints.to_vec();
-    t.resume_every_secs = 120.0;
+    t.resume_every_secs = RESUME_EVERY_SECS;
     // The replay buffer goes into the resume state in both presets, so that a resumed or
     // extended run is the uninterrupted one bit for bit; it grows with use, to 232 MB at the
     // MATLAB preset's 1e6 transitions.
@@ -141,11 +147,23 @@ pub struct Task13Config {
     /// summary of an f32 study, as before the option existed.
     #[serde(default, skip_serializing_if = "is_f32")]
     pub precision: Precision,
+    /// Each run writes its resume state every this many episodes as well as every
+    /// [`RESUME_EVERY_SECS`] (0: by time only). The results do not depend on it. Absent from the
+    /// summary when 0, as before the option existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub resume_every_episodes: usize,
 }
 
 fn is_f32(p: &Precision) -> bool {
     *p == Precision::F32
 }
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
+/// Seconds between two resume states of a run (and at the end of it).
+pub const RESUME_EVERY_SECS: f64 = 120.0;
 
 impl Task13Config {
     /// Checks the request; the message says what to change.
@@ -179,6 +197,30 @@ impl Task13Config {
         c.sort_unstable();
         c.dedup();
         c
+    }
+
+    /// The study's (algorithm, seed) runs, seed by seed (so that an interrupted study has both
+    /// algorithms for its first seeds); a run's position here is its job-array index.
+    pub fn runs(&self) -> Vec<(Algorithm, u64)> {
+        self.seeds
+            .iter()
+            .flat_map(|&s| self.algorithms.iter().map(move |&a| (a, s)))
+            .collect()
+    }
+
+    /// The run named `label` (`<algo>-seed<N>`, [`run_label`]), if it is one of the study's.
+    pub fn find_run(&self, label: &str) -> anyhow::Result<(Algorithm, u64)> {
+        let runs = self.runs();
+        runs.iter()
+            .copied()
+            .find(|&(a, s)| run_label(a, s) == label)
+            .with_context(|| {
+                let names: Vec<String> = runs.iter().map(|&(a, s)| run_label(a, s)).collect();
+                format!(
+                    "--run {label}: not a run of this study; its runs are {}",
+                    names.join(", ")
+                )
+            })
     }
 
     /// The checkpoint list scaled from the homework's 3000/4000/5000/6000 to `episodes`.
@@ -285,12 +327,7 @@ pub fn run(
     std::fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
     let checkpoints = config.checkpoint_list();
-    // Seed by seed, so that an interrupted study has both algorithms for its first seeds.
-    let jobs: Vec<(Algorithm, u64)> = config
-        .seeds
-        .iter()
-        .flat_map(|&s| config.algorithms.iter().map(move |&a| (a, s)))
-        .collect();
+    let jobs = config.runs();
     let workers = config.jobs.clamp(1, jobs.len());
 
     // Train (and evaluate) every run; a worker takes the next job when it is free.
@@ -306,6 +343,7 @@ pub fn run(
                     };
                     let result =
                         train_and_evaluate(config, &checkpoints, algorithm, seed, multi, quiet)
+                            .map(|(record, _)| record)
                             .with_context(|| format!("run {}", run_label(algorithm, seed)));
                     if let Ok(mut r) = results.lock() {
                         r.push((i, result));
@@ -341,6 +379,120 @@ pub fn run(
     Ok(outcome)
 }
 
+/// One run of a study trained and evaluated by [`run_one`].
+#[derive(Clone, Debug)]
+pub struct RunOutcome {
+    /// The run with its evaluations.
+    pub record: RunRecord,
+    /// How this invocation trained it: from the start, from its resume state, or not at all
+    /// (`None`: an earlier invocation had finished it).
+    pub start: Option<Start>,
+}
+
+/// Trains and evaluates the one run `label` of the study (e.g. `td3-seed2`), writing only
+/// `runs/<label>/` under `config.out`: one task of a job array ([`plan`]). Like [`run`], it
+/// resumes an interrupted run from its resume state and does not train a finished one again.
+pub fn run_one(
+    config: &Task13Config,
+    label: &str,
+    multi: &MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<RunOutcome> {
+    config.validate()?;
+    let (algorithm, seed) = config.find_run(label)?;
+    let (record, start) = train_and_evaluate(
+        config,
+        &config.checkpoint_list(),
+        algorithm,
+        seed,
+        multi,
+        quiet,
+    )
+    .with_context(|| format!("run {label}"))?;
+    Ok(RunOutcome { record, start })
+}
+
+/// A run of a study that has not finished training.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unfinished {
+    /// Its label, e.g. `td3-seed2`.
+    pub label: String,
+    /// Its position in [`Task13Config::runs`]: the job-array index of its task.
+    pub index: usize,
+    /// Whether it has a resume state (it was started and will continue from there).
+    pub has_resume_state: bool,
+}
+
+/// The runs of the study in `config.out` that have not finished training.
+pub fn unfinished_runs(config: &Task13Config) -> Vec<Unfinished> {
+    config
+        .runs()
+        .into_iter()
+        .enumerate()
+        .filter_map(|(index, (algorithm, seed))| {
+            let label = run_label(algorithm, seed);
+            let files = RunFiles {
+                dir: config.out.join("runs").join(&label),
+            };
+            finished_summary(&files, config.episodes)
+                .is_none()
+                .then(|| Unfinished {
+                    label,
+                    index,
+                    has_resume_state: files.resume_state().exists(),
+                })
+        })
+        .collect()
+}
+
+/// Exports and reports from the finished runs in `config.out` without training any: the
+/// merge after every task of a job array has finished. The files are those [`run`] writes
+/// (it reuses the runs' cached evaluations and evaluates a checkpoint that has none). Refuses,
+/// naming them and their array indices, while a run is unfinished.
+pub fn merge(
+    config: &Task13Config,
+    multi: &MultiProgress,
+    quiet: bool,
+) -> anyhow::Result<Task13Outcome> {
+    config.validate()?;
+    let unfinished = unfinished_runs(config);
+    if !unfinished.is_empty() {
+        let names: Vec<String> = unfinished
+            .iter()
+            .map(|u| {
+                format!(
+                    "{} (array task {}, {})",
+                    u.label,
+                    u.index,
+                    if u.has_resume_state {
+                        "resumes from its resume state"
+                    } else {
+                        "not started"
+                    }
+                )
+            })
+            .collect();
+        let indices: Vec<String> = unfinished.iter().map(|u| u.index.to_string()).collect();
+        bail!(
+            "{} of the {} runs in {} have not finished training: {}. Wait for their tasks, or \
+             submit them again (`sbatch --array={} <plan script>`), then merge",
+            unfinished.len(),
+            config.runs().len(),
+            config.out.display(),
+            names.join(", "),
+            indices.join(",")
+        );
+    }
+    run(config, multi, quiet)
+}
+
+/// The summary of a run that has trained its whole budget.
+fn finished_summary(files: &RunFiles, episodes: usize) -> Option<TrainSummary> {
+    read_json(&files.summary()).filter(|s: &TrainSummary| s.episodes >= episodes)
+}
+
+/// Trains (unless finished) and evaluates one run; the second value says how it was trained
+/// (`None`: not at all).
 fn train_and_evaluate(
     config: &Task13Config,
     checkpoints: &[usize],
@@ -348,11 +500,11 @@ fn train_and_evaluate(
     seed: u64,
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<RunRecord> {
+) -> anyhow::Result<(RunRecord, Option<Start>)> {
     let label = run_label(algorithm, seed);
     let dir = config.out.join(run_dir(&label));
     let files = RunFiles { dir: dir.clone() };
-    let run_config = run_config(
+    let mut run_config = run_config(
         config.preset,
         algorithm,
         seed,
@@ -360,12 +512,13 @@ fn train_and_evaluate(
         checkpoints,
         config.precision,
     );
+    run_config.train.resume_every_episodes = config.resume_every_episodes;
     let timing_path = dir.join("timing.json");
     let mut timing: Timing = read_json(&timing_path).unwrap_or_default();
 
-    let done: Option<TrainSummary> =
-        read_json(&files.summary()).filter(|s: &TrainSummary| s.episodes >= config.episodes);
+    let done = finished_summary(&files, config.episodes);
     let trained_now = done.is_none();
+    let mut how = None;
     let summary = match done {
         Some(summary) => summary,
         None => {
@@ -381,9 +534,17 @@ fn train_and_evaluate(
                 Progress::in_multi(multi, &label, config.episodes as u64, "episodes")
             };
             let t = Instant::now();
-            let summary = train::run(&run_config, env.as_mut(), &dir, start, 1, &mut progress)?;
+            let summary = train::run(
+                &run_config,
+                env.as_mut(),
+                &dir,
+                start.clone(),
+                1,
+                &mut progress,
+            )?;
             timing.wall_seconds += t.elapsed().as_secs_f64();
             crate::io::write_json_atomic(&timing_path, &timing)?;
+            how = Some(start);
             summary
         }
     };
@@ -412,7 +573,7 @@ fn train_and_evaluate(
         crate::io::write_json_atomic(&cache, &e)?;
         evals.push(e);
     }
-    Ok(RunRecord {
+    let record = RunRecord {
         algorithm,
         seed,
         dir: run_dir(&label),
@@ -420,7 +581,8 @@ fn train_and_evaluate(
         summary,
         evals,
         trained_now,
-    })
+    };
+    Ok((record, how))
 }
 
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Option<T> {
@@ -473,6 +635,7 @@ mod tests {
             out: PathBuf::from("x"),
             command: String::new(),
             precision: Precision::F32,
+            resume_every_episodes: 0,
         };
         assert_eq!(cfg.checkpoint_list(), vec![20, 80, 100]);
         assert!(cfg.validate().is_ok());
