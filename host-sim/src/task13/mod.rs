@@ -474,11 +474,12 @@ pub fn merge(
             .collect();
         let indices: Vec<String> = unfinished.iter().map(|u| u.index.to_string()).collect();
         bail!(
-            "{} of the {} runs in {} have not finished training: {}. Wait for their tasks, or \
+            "{} of the {} runs in {} {} not finished training: {}. Wait for the tasks, or \
              submit them again (`sbatch --array={} <plan script>`), then merge",
             unfinished.len(),
             config.runs().len(),
             config.out.display(),
+            if unfinished.len() == 1 { "has" } else { "have" },
             names.join(", "),
             indices.join(",")
         );
