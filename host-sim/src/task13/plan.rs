@@ -257,7 +257,8 @@ impl Plan {
         );
         for line in [
             "# Written by `rlfc task13 --plan`. Submit it as it is, or add the cluster's own",
-            "# #SBATCH lines (--partition, --account, --mem) below the others.",
+            "# #SBATCH lines (--partition, --account, --mem) after the plan's and before the",
+            "# first command: sbatch reads none after it.",
             "#",
             "# Submit every run:",
             &format!("#   sbatch {script}"),
@@ -527,6 +528,30 @@ mod tests {
             },
         );
         assert!(bad_rate.is_err());
+    }
+
+    #[test]
+    fn the_script_in_docs_cluster_md_is_the_one_the_plan_writes() {
+        let doc =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/cluster.md"))
+                .unwrap();
+        let script = Plan::new(
+            &study("/shared/me/task13"),
+            Path::new("/shared/me/rlfc/target/release/rlfc"),
+            Path::new("/shared/me"),
+            Path::new("/shared/me/task13.sbatch"),
+            false,
+            Rate::Given {
+                seconds_per_step: 2.5e-3,
+            },
+        )
+        .unwrap()
+        .sbatch_script()
+        .unwrap();
+        assert!(
+            doc.contains(&format!("```sh\n{script}```\n")),
+            "docs/cluster.md, \"The script\", should show:\n{script}"
+        );
     }
 
     #[test]
