@@ -167,7 +167,9 @@ pub fn run(args: Task13Args) -> anyhow::Result<()> {
 
 /// `--plan FILE`: measures (or takes) the seconds per training step and writes the script.
 fn plan(args: &Task13Args, config: &Task13Config, script: &std::path::Path) -> anyhow::Result<()> {
-    config.validate()?;
+    let program = std::env::current_exe().context("finding the rlfc binary")?;
+    let workdir = std::env::current_dir().context("reading the working directory")?;
+    Plan::check(config, &program, &workdir, script)?;
     let rate = match args.seconds_per_step {
         Some(seconds_per_step) => Rate::Given { seconds_per_step },
         None => {
@@ -191,8 +193,6 @@ fn plan(args: &Task13Args, config: &Task13Config, script: &std::path::Path) -> a
             slowest.context("no algorithm to measure")?
         }
     };
-    let program = std::env::current_exe().context("finding the rlfc binary")?;
-    let workdir = std::env::current_dir().context("reading the working directory")?;
     let plan = Plan::new(config, &program, &workdir, script, args.quiet, rate)?;
     plan.write()?;
     outln!(

@@ -85,7 +85,7 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// A plan for `config`; checks the study and that its paths can go into a script.
+    /// A plan for `config`; checks the study, the rate and the paths ([`Plan::check`]).
     pub fn new(
         config: &Task13Config,
         program: &Path,
@@ -94,11 +94,31 @@ impl Plan {
         quiet: bool,
         rate: Rate,
     ) -> anyhow::Result<Self> {
-        config.validate()?;
+        Self::check(config, program, workdir, script)?;
         let s = rate.seconds_per_step();
         if !(s.is_finite() && s > 0.0) {
             bail!("--seconds-per-step must be a positive number of seconds, got {s}");
         }
+        let env = make(EnvKind::Biped)?;
+        Ok(Self {
+            config: config.clone(),
+            program: program.to_path_buf(),
+            workdir: workdir.to_path_buf(),
+            script: script.to_path_buf(),
+            quiet,
+            rate,
+            max_steps_per_episode: env.spec().max_steps,
+        })
+    }
+
+    /// Checks the study and that its paths can go into a script: before measuring the rate.
+    pub fn check(
+        config: &Task13Config,
+        program: &Path,
+        workdir: &Path,
+        script: &Path,
+    ) -> anyhow::Result<()> {
+        config.validate()?;
         if !program.is_absolute() || !workdir.is_absolute() {
             bail!(
                 "the plan needs absolute paths for the rlfc binary ({}) and the working directory ({})",
@@ -120,16 +140,7 @@ impl Plan {
                 );
             }
         }
-        let env = make(EnvKind::Biped)?;
-        Ok(Self {
-            config: config.clone(),
-            program: program.to_path_buf(),
-            workdir: workdir.to_path_buf(),
-            script: script.to_path_buf(),
-            quiet,
-            rate,
-            max_steps_per_episode: env.spec().max_steps,
-        })
+        Ok(())
     }
 
     /// The study's options after `rlfc task13`, every one spelled out, so that each task and the
