@@ -282,7 +282,7 @@ fn assert_same_file(a: &Path, b: &Path) {
 /// sentence on which invocation trained the runs and this invocation's wall time; in the
 /// training-time table, every column after the agent steps.
 fn without_timings(report: &str) -> String {
-    const SEEDS: &str = "(the same seeds for every checkpoint).";
+    const SEEDS: &str = "the same for every checkpoint).";
     const WALL: &str = " Wall time of this invocation: ";
     let mut out = String::new();
     let mut timing_table = false;

@@ -225,7 +225,7 @@ fn run_one(config: &Task13Config, label: &str, quiet: bool) -> anyhow::Result<()
         r.summary.episodes,
         r.summary.total_agent_steps,
         r.evals.len(),
-        r.dir.join("eval").display()
+        r.files(&config.out).dir.join("eval").display()
     );
     Ok(())
 }

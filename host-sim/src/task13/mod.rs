@@ -432,7 +432,7 @@ pub fn unfinished_runs(config: &Task13Config) -> Vec<Unfinished> {
         .filter_map(|(index, (algorithm, seed))| {
             let label = run_label(algorithm, seed);
             let files = RunFiles {
-                dir: config.out.join("runs").join(&label),
+                dir: config.out.join(run_dir(&label)),
             };
             finished_summary(&files, config.episodes)
                 .is_none()
