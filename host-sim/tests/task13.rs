@@ -70,10 +70,10 @@ fn a_tiny_study_trains_evaluates_exports_and_reports() {
     // Exported policies load; the fixed-point file stays within 1 % of the action range.
     assert_eq!(outcome.exports.len(), 2);
     for x in &outcome.exports {
-        let f32_policy = LoadedPolicy::from_bytes(std::fs::read(&x.f32_file).unwrap()).unwrap();
-        let fixed =
-            LoadedPolicy::from_bytes(std::fs::read(x.fixed_file.as_ref().unwrap()).unwrap())
-                .unwrap();
+        // The paths are relative to the study.
+        let read = |f: &std::path::Path| std::fs::read(dir.path().join(f)).unwrap();
+        let f32_policy = LoadedPolicy::from_bytes(read(&x.f32_file)).unwrap();
+        let fixed = LoadedPolicy::from_bytes(read(x.fixed_file.as_ref().unwrap())).unwrap();
         assert_eq!(f32_policy.actions(), 6);
         assert_eq!(fixed.observations(), f32_policy.observations());
         assert!(x.error_samples > 0);
