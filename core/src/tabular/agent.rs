@@ -30,7 +30,7 @@
 use rand_core::Rng;
 
 use super::env::{random_index, uniform01};
-use super::error::{MdpError, OptionName};
+use super::error::{MdpError, OptionName, OptionValue};
 use super::qtable::{QTable, QValue};
 
 /// Which target the agent bootstraps from.
@@ -119,23 +119,48 @@ impl AgentOptions {
     pub fn validate(&self) -> Result<(), MdpError> {
         let unit = |x: f32| (0.0..=1.0).contains(&x);
         let checks = [
-            (unit(self.discount), OptionName::DiscountFactor),
-            (unit(self.epsilon), OptionName::Epsilon),
-            (unit(self.epsilon_min), OptionName::EpsilonMin),
-            (unit(self.epsilon_decay), OptionName::EpsilonDecay),
+            (
+                unit(self.discount),
+                OptionName::DiscountFactor,
+                self.discount,
+            ),
+            (unit(self.epsilon), OptionName::Epsilon, self.epsilon),
+            (
+                unit(self.epsilon_min),
+                OptionName::EpsilonMin,
+                self.epsilon_min,
+            ),
+            (
+                unit(self.epsilon_decay),
+                OptionName::EpsilonDecay,
+                self.epsilon_decay,
+            ),
             (
                 self.learn_rate.is_finite() && self.learn_rate > 0.0,
                 OptionName::LearnRate,
+                self.learn_rate,
             ),
-            ((0.0..1.0).contains(&self.momentum), OptionName::Momentum),
+            (
+                (0.0..1.0).contains(&self.momentum),
+                OptionName::Momentum,
+                self.momentum,
+            ),
             (
                 self.l2.is_finite() && self.l2 >= 0.0,
                 OptionName::L2RegularizationFactor,
+                self.l2,
             ),
-            (self.initial_q.is_finite(), OptionName::InitialQ),
+            (
+                self.initial_q.is_finite(),
+                OptionName::InitialQ,
+                self.initial_q,
+            ),
         ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some(&(_, option)) => Err(MdpError::OptionOutOfRange { option }),
+        match checks.iter().find(|(ok, _, _)| !ok) {
+            Some(&(_, option, value)) => Err(MdpError::OptionOutOfRange {
+                option,
+                value: OptionValue::new(value.into()),
+            }),
             None => Ok(()),
         }
     }
@@ -538,10 +563,10 @@ mod tests {
                 OptionName::InitialQ,
             ),
         ] {
-            assert_eq!(
+            assert!(matches!(
                 TabularAgent::<2, 2, f32>::new(2, 2, bad).err(),
-                Some(MdpError::OptionOutOfRange { option })
-            );
+                Some(MdpError::OptionOutOfRange { option: got, .. }) if got == option
+            ));
         }
         Ok(())
     }

@@ -29,6 +29,23 @@ impl Item {
     }
 }
 
+/// The value of an option in [`MdpError::OptionOutOfRange`], kept as the bits of an `f64` so
+/// that the error stays `Eq` (a NaN value compares equal to itself).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct OptionValue(u64);
+
+impl OptionValue {
+    /// The value `v`.
+    pub fn new(v: f64) -> Self {
+        Self(v.to_bits())
+    }
+
+    /// The value.
+    pub fn get(self) -> f64 {
+        f64::from_bits(self.0)
+    }
+}
+
 /// An agent, training or dynamic-programming option, for [`MdpError::OptionOutOfRange`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OptionName {
@@ -205,6 +222,8 @@ pub enum MdpError {
     OptionOutOfRange {
         /// Which option.
         option: OptionName,
+        /// The value given.
+        value: OptionValue,
     },
 
     // --- dynamic programming ---
@@ -324,9 +343,19 @@ impl fmt::Display for MdpError {
             ),
             MdpError::AgentNotStarted => write!(f, "agent observed a step before `start`"),
             MdpError::ObservedRewardNotFinite => write!(f, "the observed reward is not finite"),
-            MdpError::OptionOutOfRange { option } => {
+            MdpError::OptionOutOfRange { option, value } => {
                 let (name, range) = option.requirement();
-                write!(f, "option {name} must be {range}")
+                // An f32 option shows as given (1.1, not the widened 1.100000023841858).
+                let v = value.get();
+                let narrow = v as f32;
+                if f64::from(narrow) == v || v.is_nan() {
+                    write!(
+                        f,
+                        "option {name} = {narrow} is out of range: it must be {range}"
+                    )
+                } else {
+                    write!(f, "option {name} = {v} is out of range: it must be {range}")
+                }
             }
             MdpError::DpNotConverged { iterations } => write!(
                 f,

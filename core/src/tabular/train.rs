@@ -6,7 +6,7 @@ use rand_core::Rng;
 
 use super::agent::TabularAgent;
 use super::env::FiniteEnv;
-use super::error::{Item, MdpError, OptionName};
+use super::error::{Item, MdpError, OptionName, OptionValue};
 use super::qtable::QValue;
 
 /// The longest `ScoreAveragingWindowLength` supported (the window lives in two fixed arrays).
@@ -69,15 +69,20 @@ impl TrainingOptions {
 
     /// Checks every option's range.
     pub fn validate(&self) -> Result<(), MdpError> {
-        let fail = |option| Err(MdpError::OptionOutOfRange { option });
+        let fail = |option, value: f64| {
+            Err(MdpError::OptionOutOfRange {
+                option,
+                value: OptionValue::new(value),
+            })
+        };
         if self.max_episodes == 0 {
-            return fail(OptionName::MaxEpisodes);
+            return fail(OptionName::MaxEpisodes, 0.0);
         }
         if self.max_steps_per_episode == 0 {
-            return fail(OptionName::MaxStepsPerEpisode);
+            return fail(OptionName::MaxStepsPerEpisode, 0.0);
         }
         if self.averaging_window == 0 {
-            return fail(OptionName::ScoreAveragingWindowLength);
+            return fail(OptionName::ScoreAveragingWindowLength, 0.0);
         }
         if self.averaging_window > MAX_AVERAGING_WINDOW {
             return Err(MdpError::OverCapacity {
@@ -92,7 +97,7 @@ impl TrainingOptions {
             | StopCriterion::EpisodeReward(v)
                 if !v.is_finite() =>
             {
-                fail(OptionName::StopTrainingValue)
+                fail(OptionName::StopTrainingValue, v.into())
             }
             _ => Ok(()),
         }
@@ -223,6 +228,7 @@ where
     })
     .ok_or(MdpError::OptionOutOfRange {
         option: OptionName::MaxEpisodes,
+        value: OptionValue::new(0.0),
     })
 }
 
@@ -296,6 +302,7 @@ mod tests {
                 },
                 MdpError::OptionOutOfRange {
                     option: OptionName::MaxEpisodes,
+                    value: OptionValue::new(0.0),
                 },
             ),
             (
@@ -305,6 +312,7 @@ mod tests {
                 },
                 MdpError::OptionOutOfRange {
                     option: OptionName::MaxStepsPerEpisode,
+                    value: OptionValue::new(0.0),
                 },
             ),
             (
@@ -314,6 +322,7 @@ mod tests {
                 },
                 MdpError::OptionOutOfRange {
                     option: OptionName::ScoreAveragingWindowLength,
+                    value: OptionValue::new(0.0),
                 },
             ),
             (
@@ -334,6 +343,7 @@ mod tests {
                 },
                 MdpError::OptionOutOfRange {
                     option: OptionName::StopTrainingValue,
+                    value: OptionValue::new(f64::NAN),
                 },
             ),
         ];
