@@ -17,7 +17,7 @@
 //!
 //! Greedy policy tie rule: the lowest action index whose `Q*` is within `tolerance` of `V*`.
 
-use super::error::{MdpError, OptionName};
+use super::error::{MdpError, OptionName, OptionValue};
 use super::mdp::Mdp;
 use super::qtable::QTable;
 
@@ -47,12 +47,85 @@ impl DpOptions {
         if !(0.0..=1.0).contains(&self.discount) {
             return Err(MdpError::OptionOutOfRange {
                 option: OptionName::DiscountFactor,
+                value: OptionValue::new(self.discount.into()),
             });
         }
         if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
             return Err(MdpError::OptionOutOfRange {
                 option: OptionName::DpTolerance,
+                value: OptionValue::new(self.tolerance),
             });
+        }
+        Ok(())
+    }
+}
+
+/// What dynamic programming reads of a model: its sizes, its terminal and obstacle states,
+/// and the successors of each row `T(s,:,a)`.
+///
+/// [`Mdp`] implements it on its dense `T` (the device's layout, every row scanned); a host with
+/// an allocator can list each row's nonzero entries once and implement it on those, so that a
+/// sweep skips the zeros. Successors come with `p > 0` in increasing `next`, the order of the
+/// dense scan, so every implementation adds the same terms in the same order and the solution
+/// is the same bit for bit.
+pub trait DpModel<const MAX_STATES: usize, const MAX_ACTIONS: usize> {
+    /// States.
+    fn n_states(&self) -> usize;
+    /// Actions.
+    fn n_actions(&self) -> usize;
+    /// Whether `s` is terminal.
+    fn is_terminal(&self, s: usize) -> bool;
+    /// Whether `s` is neither terminal nor an obstacle (its value is unknown).
+    fn is_start_state(&self, s: usize) -> bool;
+    /// Whether row `T(s,:,a)` has an entry `> 0`.
+    fn is_valid_action(&self, s: usize, a: usize) -> bool;
+    /// Checks the model (as [`Mdp::validate`]).
+    fn validate(&self) -> Result<(), MdpError>;
+    /// Calls `f(next, T(s,next,a), R(s,next,a))` for every `T(s,next,a) > 0`, in increasing
+    /// `next`.
+    fn for_each_successor(
+        &self,
+        s: usize,
+        a: usize,
+        f: impl FnMut(usize, f32, f32),
+    ) -> Result<(), MdpError>;
+}
+
+impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, M> DpModel<MAX_STATES, MAX_ACTIONS>
+    for Mdp<MAX_STATES, MAX_ACTIONS, M>
+where
+    M: AsRef<[f32]> + AsMut<[f32]>,
+{
+    fn n_states(&self) -> usize {
+        Mdp::n_states(self)
+    }
+    fn n_actions(&self) -> usize {
+        Mdp::n_actions(self)
+    }
+    fn is_terminal(&self, s: usize) -> bool {
+        Mdp::is_terminal(self, s)
+    }
+    fn is_start_state(&self, s: usize) -> bool {
+        Mdp::is_start_state(self, s)
+    }
+    fn is_valid_action(&self, s: usize, a: usize) -> bool {
+        Mdp::is_valid_action(self, s, a)
+    }
+    fn validate(&self) -> Result<(), MdpError> {
+        Mdp::validate(self)
+    }
+    fn for_each_successor(
+        &self,
+        s: usize,
+        a: usize,
+        mut f: impl FnMut(usize, f32, f32),
+    ) -> Result<(), MdpError> {
+        let t = self.t_row(s, a)?;
+        let r = self.r_row(s, a)?;
+        for (next, (&p, &reward)) in t.iter().zip(r).enumerate() {
+            if p > 0.0 {
+                f(next, p, reward);
+            }
         }
         Ok(())
     }
@@ -84,12 +157,12 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize> DpSolution<MAX_STATES, M
 }
 
 /// Value iteration (Gauss-Seidel sweeps in state order) from `V = 0`.
-pub fn value_iteration<const MAX_STATES: usize, const MAX_ACTIONS: usize, M>(
-    mdp: &Mdp<MAX_STATES, MAX_ACTIONS, M>,
+pub fn value_iteration<const MAX_STATES: usize, const MAX_ACTIONS: usize, D>(
+    mdp: &D,
     options: &DpOptions,
 ) -> Result<DpSolution<MAX_STATES, MAX_ACTIONS>, MdpError>
 where
-    M: AsRef<[f32]> + AsMut<[f32]>,
+    D: DpModel<MAX_STATES, MAX_ACTIONS>,
 {
     let problem = Problem::new(mdp, options)?;
     let mut v = [0.0f64; MAX_STATES];
@@ -119,12 +192,12 @@ where
 /// Policy iteration: evaluate the policy (sweeps to tolerance), improve greedily, repeat until
 /// the policy is stable. The first policy descends toward a terminal state with positive
 /// probability from every state that can reach one (a proper policy, needed for gamma = 1).
-pub fn policy_iteration<const MAX_STATES: usize, const MAX_ACTIONS: usize, M>(
-    mdp: &Mdp<MAX_STATES, MAX_ACTIONS, M>,
+pub fn policy_iteration<const MAX_STATES: usize, const MAX_ACTIONS: usize, D>(
+    mdp: &D,
     options: &DpOptions,
 ) -> Result<DpSolution<MAX_STATES, MAX_ACTIONS>, MdpError>
 where
-    M: AsRef<[f32]> + AsMut<[f32]>,
+    D: DpModel<MAX_STATES, MAX_ACTIONS>,
 {
     let problem = Problem::new(mdp, options)?;
     let mut policy = problem.proper_policy;
@@ -174,22 +247,19 @@ where
 }
 
 /// The model with its discount, and a proper first policy.
-struct Problem<'a, const MAX_STATES: usize, const MAX_ACTIONS: usize, M> {
-    mdp: &'a Mdp<MAX_STATES, MAX_ACTIONS, M>,
+struct Problem<'a, const MAX_STATES: usize, const MAX_ACTIONS: usize, D> {
+    mdp: &'a D,
     gamma: f64,
     tolerance: f64,
     proper_policy: [usize; MAX_STATES],
 }
 
-impl<'a, const MAX_STATES: usize, const MAX_ACTIONS: usize, M>
-    Problem<'a, MAX_STATES, MAX_ACTIONS, M>
+impl<'a, const MAX_STATES: usize, const MAX_ACTIONS: usize, D>
+    Problem<'a, MAX_STATES, MAX_ACTIONS, D>
 where
-    M: AsRef<[f32]> + AsMut<[f32]>,
+    D: DpModel<MAX_STATES, MAX_ACTIONS>,
 {
-    fn new(
-        mdp: &'a Mdp<MAX_STATES, MAX_ACTIONS, M>,
-        options: &DpOptions,
-    ) -> Result<Self, MdpError> {
+    fn new(mdp: &'a D, options: &DpOptions) -> Result<Self, MdpError> {
         options.validate()?;
         mdp.validate()?;
         let mut problem = Self {
@@ -233,14 +303,10 @@ where
                     continue;
                 }
                 for a in 0..self.mdp.n_actions() {
-                    let row = self.mdp.t_row(s, a)?;
-                    let lowest = row
-                        .iter()
-                        .zip(level.iter())
-                        .filter(|&(&p, _)| p > 0.0)
-                        .map(|(_, &l)| l)
-                        .min()
-                        .unwrap_or(usize::MAX);
+                    let mut lowest = usize::MAX;
+                    self.mdp.for_each_successor(s, a, |next, _, _| {
+                        lowest = lowest.min(level.get(next).copied().unwrap_or(usize::MAX));
+                    })?;
                     let current = level.get(s).copied().unwrap_or(usize::MAX);
                     if lowest != usize::MAX && lowest + 1 < current {
                         if let Some(l) = level.get_mut(s) {
@@ -266,14 +332,11 @@ where
 
     /// `sum_s' T(s,s',a) [R(s,s',a) + gamma V(s')]`.
     fn q_value(&self, s: usize, a: usize, v: &[f64; MAX_STATES]) -> Result<f64, MdpError> {
-        let t = self.mdp.t_row(s, a)?;
-        let r = self.mdp.r_row(s, a)?;
         let mut sum = 0.0;
-        for ((&p, &reward), &value) in t.iter().zip(r).zip(v.iter()) {
-            if p > 0.0 {
-                sum += f64::from(p) * (f64::from(reward) + self.gamma * value);
-            }
-        }
+        self.mdp.for_each_successor(s, a, |next, p, reward| {
+            let value = v.get(next).copied().unwrap_or(0.0);
+            sum += f64::from(p) * (f64::from(reward) + self.gamma * value);
+        })?;
         Ok(sum)
     }
 
@@ -418,7 +481,8 @@ mod tests {
         assert_eq!(
             value_iteration(&m, &DpOptions::new(1.5)).err(),
             Some(MdpError::OptionOutOfRange {
-                option: OptionName::DiscountFactor
+                option: OptionName::DiscountFactor,
+                value: OptionValue::new(1.5),
             })
         );
         let zero_tol = DpOptions {
@@ -428,7 +492,8 @@ mod tests {
         assert_eq!(
             value_iteration(&m, &zero_tol).err(),
             Some(MdpError::OptionOutOfRange {
-                option: OptionName::DpTolerance
+                option: OptionName::DpTolerance,
+                value: OptionValue::new(0.0),
             })
         );
         Ok(())

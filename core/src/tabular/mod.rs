@@ -27,9 +27,9 @@ pub mod sim;
 pub mod train;
 
 pub use agent::{AgentOptions, Method, TabularAgent, UpdateRule};
-pub use dp::{DpOptions, DpSolution, policy_iteration, value_iteration};
+pub use dp::{DpModel, DpOptions, DpSolution, policy_iteration, value_iteration};
 pub use env::{FiniteEnv, MdpEnv, ResetMode, Transition};
-pub use error::{Item, MdpError, OptionName};
+pub use error::{Item, MdpError, OptionName, OptionValue};
 pub use grid::{Cell, GridWorld, Jump, Moves};
 pub use homework::{
     HOMEWORK_ACTIONS, HOMEWORK_AGENT_BYTES, HOMEWORK_AGENT_BYTES_32BIT, HOMEWORK_STATES,

@@ -9,6 +9,7 @@
 
 pub mod agent_file;
 pub mod homework;
+pub mod sparse;
 pub mod spec;
 
 use std::time::Instant;
@@ -243,7 +244,8 @@ pub enum DpMethod {
     Policy,
 }
 
-/// Solves `mdp` by dynamic programming.
+/// Solves `mdp` by dynamic programming, on its nonzero transitions ([`sparse::SparseMdp`]:
+/// the dense solution bit for bit, without reading the zeros).
 pub fn solve<const S: usize, const A: usize, M>(
     mdp: &Mdp<S, A, M>,
     method: DpMethod,
@@ -252,9 +254,10 @@ pub fn solve<const S: usize, const A: usize, M>(
 where
     M: AsRef<[f32]> + AsMut<[f32]>,
 {
+    let sparse = sparse::SparseMdp::new(mdp)?;
     Ok(Box::new(match method {
-        DpMethod::Value => value_iteration(mdp, options)?,
-        DpMethod::Policy => policy_iteration(mdp, options)?,
+        DpMethod::Value => value_iteration(&sparse, options)?,
+        DpMethod::Policy => policy_iteration(&sparse, options)?,
     }))
 }
 
