@@ -85,6 +85,17 @@ fn solve_gives_the_homework_values_and_policy() {
     assert_eq!(v, [0.0, 10.0, 9.0, 8.0, 8.0, 9.0, 10.0, 0.0]);
     let actions: Vec<&str> = states.iter().filter_map(|s| s["action"].as_str()).collect();
     assert_eq!(actions, ["left", "left", "left", "right", "right", "right"]);
+    // The action names say which column of every state's q is which.
+    assert_eq!(out["actions"], serde_json::json!(["left", "right"]));
+}
+
+#[test]
+fn solve_text_counts_in_words() {
+    let output = rlfc(&["mdp", "solve", "--spec", &example("homework.toml")]);
+    let text = String::from_utf8_lossy(&output.stdout);
+    let first = text.lines().next().unwrap_or("");
+    assert!(first.ends_with("sweeps (1 improvement)"), "{first}");
+    assert!(text.contains("Q(s,:) over left right"), "{text}");
 }
 
 #[test]
@@ -483,7 +494,7 @@ fn bad_options_of_the_policy_commands_are_one_clear_error() {
             "--steps",
             "0",
         ],
-        "max_steps: must be at least 1",
+        "max_steps: 0 is out of range",
     );
     // The I/O error is said once, not once per level of the error chain.
     let missing = dir.path().join("no-such-run").display().to_string();

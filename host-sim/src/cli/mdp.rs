@@ -329,6 +329,8 @@ pub fn run(args: MdpArgs) -> anyhow::Result<()> {
 }
 
 fn homework(args: HomeworkArgs) -> anyhow::Result<()> {
+    // Before the work: a folder that cannot take the report is found now, not after training.
+    crate::io::check_writable(&args.out.join("report.json"))?;
     let options = HomeworkOptions {
         agent: args.agent.apply(AgentOptions::homework()),
         training: args.training.apply(TrainingOptions::homework())?,
@@ -391,6 +393,9 @@ struct TrainOutput<'a> {
 }
 
 fn train(args: TrainArgs) -> anyhow::Result<()> {
+    for path in args.out.iter().chain(&args.csv) {
+        crate::io::check_writable(path)?;
+    }
     let loaded = load(&args.spec)?;
     let mdp = &loaded.mdp;
     let start = start_state(&loaded, args.start.as_deref())?;
@@ -499,6 +504,8 @@ struct SolveOutput {
     discount: f32,
     iterations: u32,
     improvements: u32,
+    /// The action names, in the order of every state's `q`.
+    actions: Vec<String>,
     states: Vec<SolvedState>,
 }
 
@@ -538,20 +545,30 @@ fn solve_spec(args: SolveArgs) -> anyhow::Result<()> {
         discount: args.discount,
         iterations: dp.iterations,
         improvements: dp.improvements,
+        actions: (0..mdp.n_actions())
+            .map(|a| mdp.action_name(a).to_string())
+            .collect(),
         states,
     };
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
+    let plural = |n: u32, word: &str| format!("{n} {word}{}", if n == 1 { "" } else { "s" });
     outln!(
-        "{:?} iteration, discount {}: converged in {} sweeps ({} improvements)",
+        "{:?} iteration, discount {}: converged in {} ({})",
         args.method,
         args.discount,
-        out.iterations,
-        out.improvements
+        plural(out.iterations, "sweep"),
+        plural(out.improvements, "improvement")
     );
-    outln!("{:<10} {:>10}  {:<8} Q(s,:)", "state", "V*", "action");
+    outln!(
+        "{:<10} {:>10}  {:<8} Q(s,:) over {}",
+        "state",
+        "V*",
+        "action",
+        out.actions.join(" ")
+    );
     for s in &out.states {
         let q: Vec<String> =
             s.q.iter()
