@@ -100,6 +100,7 @@ impl FromStr for FaultConfig {
     /// string: no faults).
     fn from_str(spec: &str) -> Result<Self, Self::Err> {
         let mut config = Self::default();
+        let mut keys: Vec<&str> = Vec::new();
         for part in spec.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             if part == "none" {
                 continue;
@@ -111,6 +112,10 @@ impl FromStr for FaultConfig {
             let (key, value) = part
                 .split_once('=')
                 .ok_or_else(|| bad("expected key=value"))?;
+            if keys.contains(&key) {
+                return Err(bad("this fault is given twice; give each once"));
+            }
+            keys.push(key);
             let probability = || value.parse::<f64>().map_err(|_| bad("not a number"));
             match key {
                 "drop" => config.drop = probability()?,

@@ -81,22 +81,47 @@ pub struct MdpHilReport {
     pub host_link: LinkStats,
 }
 
+impl MdpHilOptions {
+    /// Checks the options before anything runs; the error names the option, the value and
+    /// the allowed range.
+    pub fn validate(&self) -> Result<(), HilError> {
+        self.faults.validate()?;
+        let option = |name, value: usize, allowed: String| {
+            Err(HilError::Option {
+                name,
+                reason: format!("{value} is out of range: {allowed}"),
+            })
+        };
+        if !(1..=crate::session::MAX_EPISODES).contains(&self.episodes) {
+            return option(
+                "episodes",
+                self.episodes,
+                format!(
+                    "a whole number in 1..={} (every episode's return stays in memory)",
+                    crate::session::MAX_EPISODES
+                ),
+            );
+        }
+        if self.max_steps == 0 {
+            return option("max_steps", self.max_steps, "a whole number >= 1".into());
+        }
+        if self.max_attempts == 0 {
+            return option(
+                "max_attempts",
+                self.max_attempts as usize,
+                "a whole number >= 1".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
 const PLANT_STREAM: u64 = 4;
 const FAULT_STREAM: u64 = 5;
 
 /// Runs online Q-learning of the homework MDP on `device`.
 pub fn run_mdp(device: &mut dyn Device, options: &MdpHilOptions) -> Result<MdpHilReport, HilError> {
-    options.faults.validate()?;
-    let option = |name, reason: &str| HilError::Option {
-        name,
-        reason: reason.into(),
-    };
-    if options.episodes == 0 {
-        return Err(option("episodes", "must be at least 1"));
-    }
-    if options.max_steps == 0 || options.max_attempts == 0 {
-        return Err(option("max_steps/max_attempts", "must be at least 1"));
-    }
+    options.validate()?;
     let plant_error = |e| HilError::Plant(crate::PlantError(format!("homework MDP: {e}")));
     let mdp = homework_mdp().map_err(plant_error)?;
     let dp = value_iteration(&mdp, &DpOptions::new(1.0)).map_err(plant_error)?;

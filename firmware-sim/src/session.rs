@@ -280,35 +280,89 @@ fn add_loop(t: &mut LoopStats, s: &LoopStats) {
     t.worst_latency_ticks = t.worst_latency_ticks.max(s.worst_latency_ticks);
 }
 
-fn validate(plant: &dyn Plant, options: &HilOptions) -> Result<(), HilError> {
-    options.board.validate()?;
-    options.faults.validate()?;
-    let option = |name, reason: String| Err(HilError::Option { name, reason });
-    if options.episodes == 0 {
-        return option("episodes", "must be at least 1".into());
+/// Most episodes of one session: each episode's report stays in memory, and so does the host
+/// reference run's.
+pub const MAX_EPISODES: usize = 1_000_000;
+
+/// Most steps of one episode: 1 M steps are about 7 hours of the plants' 25 ms period, and a
+/// session that records its commands keeps every step's action.
+pub const MAX_STEPS: usize = 1_000_000;
+
+impl HilOptions {
+    /// Checks the options against `plant` before anything runs: board, faults (a stuck element
+    /// must exist and its step must come within an episode), counts and deadline. The error
+    /// names the option, the value and the allowed range.
+    pub fn validate(&self, plant: &dyn Plant) -> Result<(), HilError> {
+        self.board.validate()?;
+        self.faults.validate()?;
+        let option = |name, value: String, allowed: String| {
+            Err(HilError::Option {
+                name,
+                reason: format!("{value} is out of range: {allowed}"),
+            })
+        };
+        if !(1..=MAX_EPISODES).contains(&self.episodes) {
+            return option(
+                "episodes",
+                self.episodes.to_string(),
+                format!(
+                    "a whole number in 1..={MAX_EPISODES} (every episode's report stays in memory)"
+                ),
+            );
+        }
+        if let Some(steps) = self.max_steps
+            && !(1..=MAX_STEPS).contains(&steps)
+        {
+            return option(
+                "max_steps",
+                steps.to_string(),
+                format!("a whole number in 1..={MAX_STEPS} (about 7 hours of a 25 ms period)"),
+            );
+        }
+        if !(self.deadline > 0.0 && self.deadline <= 1.0) {
+            return option(
+                "deadline",
+                self.deadline.to_string(),
+                "a fraction of the period in (0, 1]".into(),
+            );
+        }
+        if let Some(stuck) = self.faults.stuck {
+            if stuck.element >= plant.act_dim() {
+                return option(
+                    "faults stuck",
+                    format!("element {}", stuck.element),
+                    format!(
+                        "an action element in 0..{} of the {} plant",
+                        plant.act_dim(),
+                        plant.name()
+                    ),
+                );
+            }
+            let steps = self.max_steps.unwrap_or(usize::MAX).min(plant.max_steps());
+            if stuck.from_step >= steps {
+                return option(
+                    "faults stuck",
+                    format!("step {}", stuck.from_step),
+                    format!("a step in 0..{steps}, within an episode"),
+                );
+            }
+        }
+        if plant.obs_dim() > MAX_OBS {
+            return option(
+                "plant",
+                format!("{} observations", plant.obs_dim()),
+                format!("the link carries at most {MAX_OBS}"),
+            );
+        }
+        if plant.channels().len() != plant.obs_dim() {
+            return option(
+                "plant",
+                format!("{} channels", plant.channels().len()),
+                "one entry per observation".into(),
+            );
+        }
+        Ok(())
     }
-    if options.max_steps == Some(0) {
-        return option("max_steps", "must be at least 1".into());
-    }
-    if !(options.deadline > 0.0 && options.deadline <= 1.0) {
-        return option("deadline", format!("{} is not in (0, 1]", options.deadline));
-    }
-    if plant.obs_dim() > MAX_OBS {
-        return option(
-            "plant",
-            format!(
-                "{} observations, the link carries at most {MAX_OBS}",
-                plant.obs_dim()
-            ),
-        );
-    }
-    if plant.channels().len() != plant.obs_dim() {
-        return option(
-            "plant",
-            "channels() must have one entry per observation".into(),
-        );
-    }
-    Ok(())
 }
 
 /// Runs a HIL session of `options.episodes` episodes of `plant` against the controller on
@@ -318,7 +372,7 @@ pub fn run_control(
     device: &mut dyn Device,
     options: &HilOptions,
 ) -> Result<HilReport, HilError> {
-    validate(plant, options)?;
+    options.validate(plant)?;
     let ts = plant.sample_time();
     let config = Config {
         mode: Mode::Control,
@@ -527,11 +581,15 @@ pub struct DirectEpisode {
     pub distance: f32,
     /// Ended in a terminal state.
     pub terminated: bool,
+    /// Steps whose controller output was not finite; they held the last finite action (zero
+    /// before the first), as the device's safe state does, so the plant never sees NaN.
+    pub held: usize,
 }
 
 /// Runs `controller` directly on `plant` for `episodes` episodes from `seed` (the host
 /// reference of a HIL session): observation in, action clipped to `[-1, 1]` out, nothing in
-/// between. With `actions`, every action is appended to it.
+/// between but the hold of a non-finite output ([`DirectEpisode::held`]). With `actions`,
+/// every action is appended to it.
 pub fn run_direct<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize>(
     plant: &mut dyn Plant,
     controller: &mut C,
@@ -569,11 +627,19 @@ pub fn run_direct<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize>(
             episode_return: 0.0,
             distance: 0.0,
             terminated: false,
+            held: 0,
         };
+        let mut last_good = [0.0f32; ACT];
         for _ in 0..max_steps {
             controller.act(&obs, &mut action);
-            for a in &mut action {
-                *a = a.clamp(-1.0, 1.0);
+            if action.iter().all(|a| a.is_finite()) {
+                for a in &mut action {
+                    *a = a.clamp(-1.0, 1.0);
+                }
+                last_good = action;
+            } else {
+                action = last_good;
+                episode.held += 1;
             }
             if let Some(log) = actions.as_deref_mut() {
                 log.push(action.to_vec());

@@ -4,6 +4,7 @@
 mod common;
 
 use common::{Cart, Pd};
+use rlfc_core::control::Controller;
 use rlfc_firmware_sim::{
     BoardConfig, FaultConfig, HilOptions, HilReport, SimDevice, run_control, run_direct,
 };
@@ -233,4 +234,46 @@ fn bad_options_are_errors_not_panics() {
     };
     let e = run_control(&mut Cart::default(), &mut device, &options).unwrap_err();
     assert!(e.to_string().contains("jitter"), "{e}");
+}
+
+/// The PD law, except every `every`-th step, when it answers NaN (a policy whose huge weight
+/// overflows).
+struct SometimesNan {
+    every: usize,
+    calls: usize,
+}
+
+impl Controller<2, 1> for SometimesNan {
+    fn act(&mut self, obs: &[f32; 2], action: &mut [f32; 1]) {
+        self.calls += 1;
+        Pd.act(obs, action);
+        if self.calls.is_multiple_of(self.every) {
+            action[0] = f32::NAN;
+        }
+    }
+}
+
+#[test]
+fn the_host_reference_holds_the_last_action_instead_of_sending_nan() {
+    let mut plant = Cart::default();
+    let mut controller = SometimesNan { every: 7, calls: 0 };
+    let mut actions = Vec::new();
+    let episodes = run_direct(
+        &mut plant,
+        &mut controller,
+        2,
+        3,
+        Some(50),
+        Some(&mut actions),
+    )
+    .expect("a NaN output is held, not sent to the plant");
+    let held: usize = episodes.iter().map(|e| e.held).sum();
+    assert_eq!(held, controller.calls / 7);
+    assert!(held > 0);
+    assert!(actions.iter().flatten().all(|a| a.is_finite()));
+    // Within the first episode, a held step repeats the action before it.
+    let first = episodes[0].steps;
+    for i in (6..first).step_by(7) {
+        assert_eq!(actions[i], actions[i - 1], "step {i}");
+    }
 }

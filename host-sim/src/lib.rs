@@ -4,6 +4,7 @@
 //! the modules below.
 
 pub mod agent;
+pub mod bounds;
 pub mod cli;
 pub mod env;
 pub mod hil;

@@ -4,6 +4,8 @@ use rand_core::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
+use crate::bounds::{self, OptionError};
+
 /// Which noise process explores, and its parameters (all in normalized action units).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 // Externally tagged (`{"gaussian": {"std": 0.1}}`): the binary run files (postcard) cannot
@@ -30,6 +32,28 @@ pub enum NoiseOptions {
     },
     /// No exploration noise.
     None,
+}
+
+impl NoiseOptions {
+    /// Checks the parameters: finite, and the std and attraction constant `>= 0`. The names are
+    /// those of `options.json` under `exploration`.
+    pub fn validate(&self) -> Result<(), OptionError> {
+        match *self {
+            NoiseOptions::Gaussian { std } => bounds::non_negative("exploration.std", std),
+            NoiseOptions::OrnsteinUhlenbeck {
+                mean,
+                theta,
+                std,
+                initial,
+            } => {
+                bounds::finite("exploration.mean", mean)?;
+                bounds::non_negative("exploration.theta", theta)?;
+                bounds::non_negative("exploration.std", std)?;
+                bounds::finite("exploration.initial", initial)
+            }
+            NoiseOptions::None => Ok(()),
+        }
+    }
 }
 
 /// The running noise process for an action of `dims` elements.

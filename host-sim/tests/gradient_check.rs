@@ -176,7 +176,7 @@ fn bf16_products_give_the_f32_outputs_and_gradients_within_bf16_rounding() {
     let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
     o.precision = Precision::Bf16;
     if !amx::available() {
-        let err = o.validate().unwrap_err();
+        let err = o.validate().unwrap_err().to_string();
         assert!(err.contains("bf16") && err.contains("AMX"), "{err}");
         eprintln!("no AMX-BF16 here: checked that bf16 is refused ({err})");
         return;

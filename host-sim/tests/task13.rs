@@ -103,8 +103,14 @@ fn bad_requests_are_refused_with_a_message() {
     let mut cfg = config(dir.path());
     cfg.checkpoints = vec![10];
     let err = task13::run(&cfg, &MultiProgress::new(), true).unwrap_err();
-    assert!(err.to_string().contains("outside"), "{err}");
+    assert!(
+        err.to_string()
+            .starts_with("checkpoints = 10 is out of range"),
+        "{err}"
+    );
     cfg.checkpoints = vec![3];
     cfg.seeds.clear();
     assert!(task13::run(&cfg, &MultiProgress::new(), true).is_err());
+    // Nothing was written for a refused request.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }

@@ -127,6 +127,56 @@ fn a_killed_and_resumed_run_continues_the_same_curve() {
 }
 
 #[test]
+fn a_resume_cleans_up_after_a_killed_write_and_says_when_there_is_nothing_to_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tiny(Algorithm::Td3, 2);
+    let dir = tmp.path().join("run");
+    let mut first = config.clone();
+    first.train.max_episodes = 1;
+    run(&first, &dir, Start::Fresh);
+    // A write killed between its temporary file and the rename leaves the temporary file.
+    let stale = [
+        dir.join("resume").join(".rlfc-state.bin.Xy12Ab.tmp"),
+        dir.join(".rlfc-episodes.csv.Qw34Er.tmp"),
+        dir.join("checkpoints")
+            .join("episode-9")
+            .join(".rlfc-agent.bin.Zx56Cv.tmp"),
+    ];
+    for path in &stale {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, b"half a file").unwrap();
+    }
+    let summary = run(&config, &dir, Start::Resume);
+    assert_eq!(summary.episodes, 2);
+    for path in &stale {
+        assert!(!path.exists(), "{} is left", path.display());
+    }
+
+    // A run killed before its first resume state: options.json is there, the state is not.
+    std::fs::remove_file(dir.join("resume").join("state.bin")).unwrap();
+    let mut env = Pendulum::new();
+    let err = train::run(
+        &config,
+        &mut env,
+        &dir,
+        Start::Resume,
+        1,
+        &mut Progress::hidden(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("holds no resume state yet"), "{err}");
+    assert!(err.contains("start it over with --out"), "{err}");
+    // The default cadence loses at most about a minute of a killed run.
+    assert!(
+        RunConfig::preset(EnvKind::Biped, Algorithm::Td3, Preset::MatlabBiped)
+            .train
+            .resume_every_secs
+            <= 60.0
+    );
+}
+
+#[test]
 fn checkpoints_are_kept_at_the_requested_episodes_and_load_back() {
     let tmp = tempfile::tempdir().unwrap();
     let mut config = tiny(Algorithm::Ddpg, 3);

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::bounds::{self, OptionError};
 use crate::nn::gemm::Precision;
 use crate::nn::{AdamOptions, Init};
 use crate::noise::NoiseOptions;
@@ -261,64 +262,73 @@ impl Td3Options {
         o
     }
 
-    /// Checks ranges and combinations; the message names the option.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("mini_batch_size", self.mini_batch_size),
-            ("experience_buffer_length", self.experience_buffer_length),
-            ("target_update_frequency", self.target_update_frequency),
-            ("policy_update_frequency", self.policy_update_frequency),
-        ];
-        for (name, v) in positive {
-            if v == 0 {
-                return Err(format!("{name} must be at least 1"));
-            }
-        }
-        if !(1..=2).contains(&self.num_critics) {
-            return Err(format!(
-                "num_critics must be 1 or 2, got {}",
-                self.num_critics
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.discount_factor) {
-            return Err(format!(
-                "discount_factor must be in [0, 1], got {}",
-                self.discount_factor
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.target_smooth_factor) {
-            return Err(format!(
-                "target_smooth_factor must be in [0, 1], got {}",
-                self.target_smooth_factor
-            ));
-        }
-        if self.target_policy_noise < 0.0 || self.target_noise_clip < 0.0 {
-            return Err("target_policy_noise and target_noise_clip must be >= 0".into());
-        }
+    /// Checks every option's range and the combinations, before anything is built; the error
+    /// names the option (as in `options.json`), the value and the allowed range
+    /// ([`crate::bounds`]).
+    pub fn validate(&self) -> Result<(), OptionError> {
+        bounds::widths(
+            "actor_hidden",
+            &self.actor_hidden,
+            bounds::MAX_ACTOR_HIDDEN_LAYERS,
+        )?;
+        bounds::widths(
+            "critic_hidden",
+            &self.critic_hidden,
+            bounds::MAX_CRITIC_HIDDEN_LAYERS,
+        )?;
         if self.critic_topology == CriticTopology::Matlab && self.critic_hidden.len() != 2 {
-            return Err(format!(
-                "the matlab critic topology takes two hidden widths [h1, h2], got {:?}",
-                self.critic_hidden
+            return Err(OptionError::new(
+                "critic_hidden",
+                format!("{:?}", self.critic_hidden),
+                "two hidden widths [h1, h2] with the matlab critic topology",
             ));
         }
-        self.precision.check_available()?;
-        if self.actor_hidden.contains(&0) || self.critic_hidden.contains(&0) {
-            return Err("hidden widths must be positive".into());
-        }
+        bounds::count("num_critics", self.num_critics, 1, 2)?;
+        bounds::real("discount_factor", self.discount_factor, 0.0, 1.0)?;
+        bounds::capped(
+            "experience_buffer_length",
+            self.experience_buffer_length,
+            1,
+            bounds::MAX_BUFFER_LENGTH,
+            "a full buffer must fit in memory",
+        )?;
+        bounds::capped(
+            "mini_batch_size",
+            self.mini_batch_size,
+            1,
+            bounds::MAX_BATCH.min(self.experience_buffer_length),
+            "at most the buffer length and 65536",
+        )?;
+        bounds::real("target_smooth_factor", self.target_smooth_factor, 0.0, 1.0)?;
+        bounds::count(
+            "target_update_frequency",
+            self.target_update_frequency,
+            1,
+            usize::MAX,
+        )?;
+        bounds::count(
+            "policy_update_frequency",
+            self.policy_update_frequency,
+            1,
+            usize::MAX,
+        )?;
+        // Actions live in [-1, 1]: a smoothing std or clip beyond 10 action ranges means nothing.
+        bounds::real("target_policy_noise", self.target_policy_noise, 0.0, 10.0)?;
+        bounds::real("target_noise_clip", self.target_noise_clip, 0.0, 10.0)?;
+        self.exploration.validate()?;
         for (name, o) in [
-            ("actor", &self.actor_optimizer),
-            ("critic", &self.critic_optimizer),
+            ("actor_optimizer", &self.actor_optimizer),
+            ("critic_optimizer", &self.critic_optimizer),
         ] {
-            if !(o.learn_rate > 0.0 && o.learn_rate.is_finite()) {
-                return Err(format!(
-                    "{name} learn rate must be positive, got {}",
-                    o.learn_rate
-                ));
-            }
-            if o.gradient_threshold <= 0.0 || o.gradient_threshold.is_nan() {
-                return Err(format!("{name} gradient threshold must be positive"));
-            }
+            o.validate(name)?;
         }
+        self.precision.check_available().map_err(|reason| {
+            OptionError::new(
+                "precision",
+                format!("{:?}", self.precision).to_lowercase(),
+                reason,
+            )
+        })?;
         Ok(())
     }
 }
@@ -363,9 +373,14 @@ mod tests {
     fn invalid_options_name_the_field() {
         let mut o = Td3Options::preset(Preset::Sb3, Algorithm::Td3);
         o.mini_batch_size = 0;
-        assert!(o.validate().unwrap_err().contains("mini_batch_size"));
+        assert_eq!(o.validate().unwrap_err().option, "mini_batch_size");
         let mut o = Td3Options::preset(Preset::MatlabBiped, Algorithm::Td3);
         o.critic_hidden = vec![64];
-        assert!(o.validate().unwrap_err().contains("matlab critic"));
+        assert!(
+            o.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("matlab critic")
+        );
     }
 }

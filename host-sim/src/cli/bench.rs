@@ -20,6 +20,7 @@ use rand_core::SeedableRng;
 use serde::Serialize;
 
 use crate::agent::{Algorithm, Preset, Td3, Td3Options};
+use crate::bounds::{self, OptionError};
 use crate::env::pendulum::Pendulum;
 use crate::env::{Env, EnvKind};
 use crate::nn::amx;
@@ -266,11 +267,33 @@ fn update_config(config: BenchConfig) -> Option<(&'static str, Td3Options, (usiz
 
 /// Runs `rlfc bench`.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
-    if let Some(&t) = args.threads.iter().find(|&&t| !(1..=2).contains(&t)) {
-        anyhow::bail!("--threads takes 1 and/or 2, got {t}");
+    for &threads in &args.threads {
+        bounds::capped(
+            "--threads",
+            threads,
+            1,
+            2,
+            "the twin critics update side by side on at most 2 threads",
+        )?;
     }
-    if args.seconds.is_nan() || args.seconds <= 0.0 || args.repeats == 0 {
-        anyhow::bail!("--seconds must be positive and --repeats at least 1");
+    // An hour per measurement: long enough for any rate, short enough to end.
+    if !(args.seconds > 0.0 && args.seconds <= 3600.0) {
+        return Err(OptionError::new(
+            "--seconds",
+            args.seconds,
+            "a number of seconds in (0, 3600] per measurement",
+        )
+        .into());
+    }
+    bounds::capped(
+        "--repeats",
+        args.repeats,
+        1,
+        1000,
+        "each repeat trains a whole RLtools run",
+    )?;
+    if let Some(path) = &args.json {
+        crate::io::check_writable(path)?;
     }
     for precision in &args.precision {
         precision.check_available().map_err(anyhow::Error::msg)?;

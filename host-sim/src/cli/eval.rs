@@ -26,9 +26,7 @@ pub struct EvalArgs {
 
 /// Runs `rlfc eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
-    if args.episodes == 0 {
-        anyhow::bail!("--episodes must be at least 1");
-    }
+    crate::bounds::eval_episodes("--episodes", args.episodes)?;
     let path = if args.agent.is_dir() {
         args.agent.join("agent.bin")
     } else {

@@ -167,6 +167,8 @@ pub(crate) fn deploy(args: &HilArgs, path: &std::path::Path) -> anyhow::Result<D
         max_steps: args.steps,
         ..HilOptions::default()
     };
+    // Before the host reference run and the firmware build: both would start the work.
+    options.validate(&*plant)?;
     let (host, native) = policy_runs_dyn(obs, act, &bytes, &mut *plant, &options, !args.qemu)?;
     let (report, qemu) = match native {
         Some(report) => (report, None),
@@ -415,6 +417,7 @@ fn run_mdp_session(args: &HilArgs) -> anyhow::Result<()> {
         faults: args.faults,
         ..MdpHilOptions::default()
     };
+    options.validate()?;
     let (report, qemu): (MdpHilReport, Option<(QemuDevice, ElfMemory)>) = if args.qemu {
         let elf = build_firmware(&FirmwareKind::Mdp)?;
         let mut device = QemuDevice::spawn(&elf, &qemu_options(args))?;

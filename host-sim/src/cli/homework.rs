@@ -52,6 +52,29 @@ pub struct HomeworkArgs {
 pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let out = &args.out;
+    // Task 13's study is checked before Part 1 starts: a bad --episodes or --seeds fails now.
+    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 1200 });
+    let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
+    crate::bounds::capped(
+        "--seeds",
+        usize::try_from(seeds).unwrap_or(usize::MAX),
+        1,
+        task13::MAX_SEEDS,
+        "each seed trains one run per algorithm",
+    )?;
+    let config = Task13Config {
+        preset: args.preset,
+        episodes,
+        checkpoints: Task13Config::scaled_checkpoints(episodes),
+        seeds: (1..=seeds).collect(),
+        algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
+        eval_episodes: if args.full { 20 } else { 10 },
+        jobs: std::thread::available_parallelism().map_or(1, usize::from),
+        out: out.join("task13"),
+        command: super::task13::command_line(),
+        precision: Precision::F32,
+    };
+    config.validate()?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let mut md = String::new();
     let _ = writeln!(md, "# The homework with rlfc\n");
@@ -107,20 +130,6 @@ pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
 
     // Part 2: Task 13.
     eprintln!("== Task 13: DDPG vs TD3 on the biped");
-    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 1200 });
-    let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
-    let config = Task13Config {
-        preset: args.preset,
-        episodes,
-        checkpoints: Task13Config::scaled_checkpoints(episodes),
-        seeds: (1..=seeds).collect(),
-        algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
-        eval_episodes: if args.full { 20 } else { 10 },
-        jobs: std::thread::available_parallelism().map_or(1, usize::from),
-        out: out.join("task13"),
-        command: super::task13::command_line(),
-        precision: Precision::F32,
-    };
     let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
     let _ = writeln!(md, "## Task 13: DDPG vs TD3 on the walking biped\n");
     let _ = writeln!(

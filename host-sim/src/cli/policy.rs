@@ -348,13 +348,37 @@ pub fn read_obs_csv(path: &Path, n_obs: usize) -> anyhow::Result<Vec<f32>> {
 fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
     match (&source.obs, source.random) {
         (Some(path), _) => read_obs_csv(path, n_obs),
-        (None, Some(n)) => Ok(random_observations(n_obs, n, source.seed)),
+        (None, Some(n)) => {
+            crate::bounds::capped("--random", n, 1, MAX_ROWS, "every row stays in memory")?;
+            Ok(random_observations(n_obs, n, source.seed))
+        }
         (None, None) => bail!("give --obs OBS.csv or --random N"),
     }
 }
 
+/// Most observation rows generated or recorded for calibration or evaluation: each row is kept
+/// in memory (29 floats for the biped) and costs one forward pass per candidate.
+const MAX_ROWS: usize = 1_000_000;
+
 fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     let format = args.format.number_format(args.weight_bits)?;
+    // Every option and output path before the calibration work.
+    let options = QuantizeOptions {
+        format,
+        headroom: args.headroom,
+        error_feedback: args.error_feedback,
+        equalize: !args.no_equalize,
+    };
+    options.validate()?;
+    let reason = "every row stays in memory";
+    crate::bounds::capped("--calib-rows", args.calib_rows, 1, MAX_ROWS, reason)?;
+    if let Some(n) = args.random {
+        crate::bounds::capped("--random", n, 1, MAX_ROWS, reason)?;
+    }
+    crate::io::check_writable(&args.out)?;
+    if let Some(path) = &args.report {
+        crate::io::check_writable(path)?;
+    }
     let bytes =
         std::fs::read(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let policy =
@@ -396,12 +420,6 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         (None, Some(_), _) => Some(random_observations(n_obs, 10_000, args.seed + 1)),
         (None, None, Some(_)) => Some(record(2000, 10_000)?),
         (None, None, None) => None,
-    };
-    let options = QuantizeOptions {
-        format,
-        headroom: args.headroom,
-        error_feedback: args.error_feedback,
-        equalize: !args.no_equalize,
     };
     let q = quantize(&desc, &calib, &options)?;
     outln!(

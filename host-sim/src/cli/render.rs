@@ -114,6 +114,8 @@ impl BipedPlantArgs {
 
 /// Runs `rlfc render`.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
+    crate::bounds::count("--frame-every", args.frame_every, 1, usize::MAX)?;
+    crate::io::check_writable(&args.out.join("render.json"))?;
     let options = args.plant.options();
     let mut biped = Biped::new(options).context("building the biped")?;
     let mut ctrl = match (&args.controller, &args.policy) {

@@ -7,6 +7,7 @@ use clap::Args;
 use indicatif::MultiProgress;
 
 use crate::agent::Algorithm;
+use crate::bounds::OptionError;
 use crate::nn::gemm::Precision;
 use crate::task13::{self, BipedPreset, Task13Config};
 
@@ -53,8 +54,17 @@ pub struct Task13Args {
 
 impl Task13Args {
     /// The study this command line asks for.
-    pub fn config(&self) -> Task13Config {
+    pub fn config(&self) -> Result<Task13Config, OptionError> {
         let seeds = if self.seed_list.is_empty() {
+            // Checked before the list is built: `--seeds 1000000000000` must not allocate it.
+            let count = usize::try_from(self.seeds).unwrap_or(usize::MAX);
+            crate::bounds::capped(
+                "seeds",
+                count,
+                1,
+                crate::task13::MAX_SEEDS,
+                "each seed trains one run per algorithm",
+            )?;
             (1..=self.seeds).collect()
         } else {
             self.seed_list.clone()
@@ -64,7 +74,7 @@ impl Task13Args {
         } else {
             self.checkpoints.clone()
         };
-        Task13Config {
+        Ok(Task13Config {
             preset: self.preset,
             episodes: self.episodes,
             checkpoints,
@@ -77,7 +87,7 @@ impl Task13Args {
             out: self.out.clone(),
             command: command_line(),
             precision: self.precision,
-        }
+        })
     }
 }
 
@@ -92,7 +102,7 @@ pub fn command_line() -> String {
 
 /// Runs `rlfc task13`.
 pub fn run(args: Task13Args) -> anyhow::Result<()> {
-    let config = args.config();
+    let config = args.config()?;
     let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
     outln!(
         "report: {} ({:.0} s)",

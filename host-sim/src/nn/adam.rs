@@ -11,6 +11,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::bounds::{self, OptionError};
+
 /// Optimizer settings (MATLAB `rlOptimizerOptions`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamOptions {
@@ -43,6 +45,28 @@ impl Default for AdamOptions {
             beta2: 0.999,
             epsilon: 1e-8,
         }
+    }
+}
+
+impl AdamOptions {
+    /// Checks every setting; `name` prefixes the option names (`actor_optimizer`...).
+    pub fn validate(&self, name: &str) -> Result<(), OptionError> {
+        let option = |field: &str| format!("{name}.{field}");
+        bounds::positive(&option("learn_rate"), self.learn_rate)?;
+        if self.gradient_threshold.is_nan() || self.gradient_threshold <= 0.0 {
+            return Err(OptionError::new(
+                option("gradient_threshold"),
+                self.gradient_threshold,
+                "a number > 0 (inf = no clipping)",
+            ));
+        }
+        bounds::non_negative(&option("l2_regularization"), self.l2_regularization)?;
+        for (field, beta) in [("beta1", self.beta1), ("beta2", self.beta2)] {
+            if !(0.0..1.0).contains(&beta) {
+                return Err(OptionError::new(option(field), beta, "a number in [0, 1)"));
+            }
+        }
+        bounds::positive(&option("epsilon"), self.epsilon)
     }
 }
 

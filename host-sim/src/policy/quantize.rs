@@ -307,6 +307,16 @@ fn update(range: &mut (f32, f32), values: &[f32]) {
     }
 }
 
+impl QuantizeOptions {
+    /// Checks the options before any calibration work: the headroom must be finite and `>= 1`.
+    pub fn validate(&self) -> Result<(), PolicyBuildError> {
+        if !(self.headroom.is_finite() && self.headroom >= 1.0) {
+            return Err(PolicyBuildError::Headroom(self.headroom));
+        }
+        Ok(())
+    }
+}
+
 /// Quantizes `desc` to a fixed-point policy file in `options.format`, calibrating activation
 /// ranges on `calibration` (row-major observations, `desc.observations()` per row), and
 /// measures the action error on the same observations.
@@ -320,9 +330,7 @@ pub fn quantize(
     if calibration.is_empty() {
         return Err(PolicyBuildError::NoCalibration);
     }
-    if !(options.headroom.is_finite() && options.headroom >= 1.0) {
-        return Err(PolicyBuildError::Headroom(options.headroom));
-    }
+    options.validate()?;
     // The decoder's own test (int32 weight bits in [2, 16]), before any scale is computed.
     if !options.format.is_supported() {
         return Err(PolicyError::MalformedHeader {

@@ -24,11 +24,12 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use indicatif::MultiProgress;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, CriticTopology, Preset, Td3Options};
+use crate::bounds::{self, OptionError};
 use crate::env::{EnvKind, make};
 use crate::nn::gemm::Precision;
 use crate::noise::NoiseOptions;
@@ -107,12 +108,24 @@ pub fn run_config(
     t.score_averaging_window_length = 250.min(episodes.max(1));
     t.eval_every_episodes = 0;
     t.checkpoints = checkpoints.to_vec();
-    t.resume_every_secs = 120.0;
+    t.resume_every_secs = 60.0;
     // The replay buffer goes into the resume state in both presets, so that a resumed or
     // extended run is the uninterrupted one bit for bit; it grows with use, to 232 MB at the
     // MATLAB preset's 1e6 transitions.
     t.resume_with_replay = true;
     config
+}
+
+/// Most seeds of one study: each trains one run per algorithm, and a study of Task 13's
+/// budget takes about 25 minutes per run on one core.
+pub const MAX_SEEDS: usize = 1000;
+
+/// The first value of `list` that occurs twice.
+fn duplicate<T: PartialEq + Copy>(list: &[T]) -> Option<T> {
+    list.iter()
+        .enumerate()
+        .find(|&(i, x)| list[..i].contains(x))
+        .map(|(_, &x)| x)
 }
 
 /// What `rlfc task13` was asked to do.
@@ -148,26 +161,62 @@ fn is_f32(p: &Precision) -> bool {
 }
 
 impl Task13Config {
-    /// Checks the request; the message says what to change.
-    pub fn validate(&self) -> anyhow::Result<()> {
-        if self.episodes == 0 {
-            bail!("--episodes must be at least 1");
+    /// Checks the request before anything is trained or written; the error names the option,
+    /// the value and the allowed range ([`crate::bounds`]).
+    pub fn validate(&self) -> Result<(), OptionError> {
+        bounds::capped(
+            "episodes",
+            self.episodes,
+            1,
+            bounds::MAX_EPISODES,
+            "every episode's statistics stay in memory",
+        )?;
+        bounds::capped(
+            "seeds",
+            self.seeds.len(),
+            1,
+            MAX_SEEDS,
+            "each seed trains one run per algorithm",
+        )?;
+        if let Some(seed) = duplicate(&self.seeds) {
+            return Err(OptionError::new(
+                "seed_list",
+                seed,
+                "each seed once (two runs of one seed would share a directory)",
+            ));
         }
-        if self.seeds.is_empty() || self.algorithms.is_empty() {
-            bail!("at least one seed and one algorithm are needed");
+        bounds::count("algorithms", self.algorithms.len(), 1, 2)?;
+        if let Some(algorithm) = duplicate(&self.algorithms) {
+            return Err(OptionError::new(
+                "algos",
+                algo_name(algorithm),
+                "each algorithm once",
+            ));
         }
-        if self.eval_episodes == 0 {
-            bail!("--eval-episodes must be at least 1");
-        }
-        self.precision
-            .check_available()
-            .map_err(anyhow::Error::msg)?;
-        if let Some(c) = self
-            .checkpoints
-            .iter()
-            .find(|&&c| c == 0 || c > self.episodes)
-        {
-            bail!("checkpoint {c} is outside 1..={} episodes", self.episodes);
+        bounds::eval_episodes("eval_episodes", self.eval_episodes)?;
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        bounds::capped(
+            "jobs",
+            self.jobs,
+            1,
+            cores,
+            "one run per core of this machine",
+        )?;
+        self.precision.check_available().map_err(|reason| {
+            OptionError::new(
+                "precision",
+                format!("{:?}", self.precision).to_lowercase(),
+                reason,
+            )
+        })?;
+        for &c in &self.checkpoints {
+            bounds::capped(
+                "checkpoints",
+                c,
+                1,
+                self.episodes,
+                "episode counts the runs reach",
+            )?;
         }
         Ok(())
     }
@@ -185,7 +234,7 @@ impl Task13Config {
     pub fn scaled_checkpoints(episodes: usize) -> Vec<usize> {
         [3, 4, 5, 6]
             .iter()
-            .map(|k| (episodes * k / 6).max(1))
+            .map(|k| (episodes.saturating_mul(*k) / 6).max(1))
             .collect()
     }
 }
@@ -480,7 +529,12 @@ mod tests {
             checkpoints: vec![200],
             ..cfg
         };
-        assert!(bad.validate().unwrap_err().to_string().contains("outside"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .starts_with("checkpoints = 200 is out of range")
+        );
     }
 
     #[test]

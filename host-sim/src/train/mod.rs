@@ -27,6 +27,7 @@ pub use checkpoint::{
 pub use options::{RunConfig, StopCriterion, TrainOptions};
 
 use crate::agent::Td3;
+use crate::bounds::{self, OptionError};
 use crate::env::{Env, EnvError};
 use crate::noise::Noise;
 use crate::progress::Progress;
@@ -112,7 +113,10 @@ pub struct EvalResult {
 pub enum TrainError {
     /// An option is out of range.
     #[error("invalid option: {0}")]
-    Options(String),
+    Options(OptionError),
+    /// The second thread could not be started.
+    #[error("{0}")]
+    Threads(String),
     /// The plant refused a call.
     #[error("plant error: {0}")]
     Env(#[from] EnvError),
@@ -122,6 +126,12 @@ pub enum TrainError {
     /// A resume or checkpoint file is unusable.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+}
+
+impl From<OptionError> for TrainError {
+    fn from(e: OptionError) -> Self {
+        TrainError::Options(e)
+    }
 }
 
 /// How `run` starts.
@@ -377,13 +387,29 @@ pub fn run<E: Env + ?Sized>(
     threads: usize,
     progress: &mut Progress,
 ) -> Result<TrainSummary, TrainError> {
-    config.validate().map_err(TrainError::Options)?;
+    config.validate()?;
+    bounds::capped(
+        "threads",
+        threads,
+        1,
+        2,
+        "the twin critics update side by side on at most 2 threads",
+    )?;
     let spec = env.spec().clone();
     let (obs_dim, act_dim) = (spec.obs_dim(), spec.act_dim());
     let files = RunFiles {
         dir: out_dir.to_path_buf(),
     };
     let opts = &config.train;
+    // Temporary files a killed write left behind (the run directory has one writer: this run).
+    let mut dirs = vec![out_dir.to_path_buf(), out_dir.join("resume")];
+    if let Ok(entries) = std::fs::read_dir(out_dir.join("checkpoints")) {
+        dirs.extend(entries.filter_map(Result::ok).map(|e| e.path()));
+    }
+    for dir in &dirs {
+        crate::io::remove_stale_temps(dir)
+            .map_err(|e| TrainError::Io(format!("cleaning {}: {e}", dir.display())))?;
+    }
 
     // Fresh state, or the saved one.
     let mut state = match start {
@@ -411,6 +437,16 @@ pub fn run<E: Env + ?Sized>(
             }
         }
         Start::Resume => {
+            if !files.resume_state().exists() {
+                return Err(TrainError::Io(format!(
+                    "{} holds no resume state yet: a run saves its first one {} s in (after the \
+                     episode that passes resume_every_secs), so this run stopped before; start it \
+                     over with --out {} after removing that directory",
+                    out_dir.display(),
+                    opts.resume_every_secs,
+                    out_dir.display()
+                )));
+            }
             let saved = load_resume(&files.resume_state())?;
             if !saved.config.same_run_as(config) {
                 return Err(CheckpointError::ConfigMismatch(files.resume_state()).into());
@@ -426,7 +462,7 @@ pub fn run<E: Env + ?Sized>(
     crate::io::write_json_atomic(&files.options(), config).map_err(io_err)?;
 
     let mut agent = Td3::from_state(config.agent.clone(), obs_dim, act_dim, state.agent.clone());
-    agent.set_threads(threads).map_err(TrainError::Options)?;
+    agent.set_threads(threads).map_err(TrainError::Threads)?;
     let mut replay = state.replay.take().unwrap_or_else(|| {
         ReplayBuffer::new(config.agent.experience_buffer_length, obs_dim, act_dim)
     });

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, Preset, Td3Options};
+use crate::bounds::{self, OptionError};
 use crate::env::EnvKind;
 
 /// When training stops early (MATLAB `StopTrainingCriteria`), checked after every episode as
@@ -53,7 +54,8 @@ pub struct TrainOptions {
     /// Write the resume state every this many episodes (0 = only by time and at the end).
     pub resume_every_episodes: usize,
     /// Write the resume state when this many seconds passed since the last one (0 = never by
-    /// time). The content does not depend on when it is written.
+    /// time), checked after every episode: a killed run loses at most this much work plus one
+    /// episode. Default 60. The content does not depend on when it is written.
     pub resume_every_secs: f64,
     /// Keep the replay buffer in the resume state: needed for a resumed run to continue the same
     /// curve bit for bit; costs `(2 obs + act + 2) x 4` bytes per stored transition.
@@ -78,7 +80,7 @@ impl Default for TrainOptions {
             eval_episodes: 10,
             checkpoints: Vec::new(),
             resume_every_episodes: 0,
-            resume_every_secs: 300.0,
+            resume_every_secs: 60.0,
             resume_with_replay: true,
             seed: 0,
         }
@@ -116,22 +118,51 @@ impl TrainOptions {
         }
     }
 
-    /// Checks ranges; the message names the option.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.max_episodes == 0 {
-            return Err("max_episodes must be at least 1".into());
+    /// Checks every option's range, before anything runs; the error names the option (as in
+    /// `options.json`), the value and the allowed range ([`crate::bounds`]).
+    pub fn validate(&self) -> Result<(), OptionError> {
+        bounds::capped(
+            "max_episodes",
+            self.max_episodes,
+            1,
+            bounds::MAX_EPISODES,
+            "every episode's statistics stay in memory",
+        )?;
+        bounds::count(
+            "score_averaging_window_length",
+            self.score_averaging_window_length,
+            1,
+            usize::MAX,
+        )?;
+        if self.stop_training_criteria != StopCriterion::None {
+            bounds::finite("stop_training_value", self.stop_training_value)?;
+        } else if self.stop_training_value.is_nan() {
+            return Err(OptionError::new(
+                "stop_training_value",
+                self.stop_training_value,
+                "a number",
+            ));
         }
-        if self.score_averaging_window_length == 0 {
-            return Err("score_averaging_window_length must be at least 1".into());
+        if self.eval_every_episodes > 0 {
+            bounds::eval_episodes("eval_episodes", self.eval_episodes)?;
         }
-        if self.eval_every_episodes > 0 && self.eval_episodes == 0 {
-            return Err("eval_episodes must be at least 1 when evaluating".into());
-        }
-        if self.resume_every_secs < 0.0 || self.resume_every_secs.is_nan() {
-            return Err("resume_every_secs must be >= 0".into());
-        }
-        if let Some(&c) = self.checkpoints.iter().find(|&&c| c == 0) {
-            return Err(format!("checkpoint episode counts must be >= 1, got {c}"));
+        bounds::non_negative("resume_every_secs", self.resume_every_secs)?;
+        let mut seen = std::collections::BTreeSet::new();
+        for &c in &self.checkpoints {
+            bounds::capped(
+                "checkpoints",
+                c,
+                1,
+                self.max_episodes,
+                "episode counts the run reaches, at most max_episodes",
+            )?;
+            if !seen.insert(c) {
+                return Err(OptionError::new(
+                    "checkpoints",
+                    c,
+                    "each episode count once",
+                ));
+            }
         }
         Ok(())
     }
@@ -165,7 +196,7 @@ impl RunConfig {
     }
 
     /// Checks both halves.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), OptionError> {
         self.agent.validate()?;
         self.train.validate()
     }

@@ -441,12 +441,18 @@ fn draw_ground<DB: DrawingBackend>(
         ShapeStyle::from(&RGBColor(90, 80, 70)).stroke_width(2),
     ))
     .map_err(draw_err)?;
-    // Distance marks every 5 cm, labelled every 10 cm.
-    let first = (x0 / 0.05).floor() as i32;
-    let last = (x1 / 0.05).ceil() as i32;
+    // Distance marks every 5 cm, labelled every 10 cm; over more than MAX_MARKS marks (a view
+    // wider than 50 m, e.g. a robot flung far by a huge torque), every 50 cm, 5 m, ... instead.
+    const MAX_MARKS: f32 = 1000.0;
+    let mut spacing = 0.05f32;
+    while (x1 - x0) / spacing > MAX_MARKS && spacing < f32::MAX / 10.0 {
+        spacing *= 10.0;
+    }
+    let first = (x0 / spacing).floor() as i64;
+    let last = (x1 / spacing).ceil() as i64;
     let font = ("sans-serif", 12).into_font().color(&RGBColor(90, 80, 70));
-    for k in first..=last {
-        let x = k as f32 * 0.05;
+    for k in first..=last.min(first.saturating_add(MAX_MARKS as i64 + 1)) {
+        let x = k as f32 * spacing;
         let (px, py) = camera.px((x, x * t));
         let long = k % 2 == 0;
         area.draw(&PathElement::new(

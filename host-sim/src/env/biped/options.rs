@@ -97,6 +97,13 @@ impl Default for BipedOptions {
     }
 }
 
+/// Largest joint torque at action 1, N m: 100x MATLAB's 3.
+pub const MAX_TORQUE: f32 = 300.0;
+/// Largest gravitational acceleration in magnitude, m/s^2: about 10 g.
+pub const MAX_GRAVITY: f32 = 100.0;
+/// Longest episode, s: an hour, 144,000 control steps, every one of them recorded by a render.
+pub const MAX_FINAL_TIME: f32 = 3600.0;
+
 impl BipedOptions {
     /// Refuses options the plant cannot simulate meaningfully, naming the first bad field.
     pub fn validate(&self) -> Result<(), EnvError> {
@@ -115,7 +122,6 @@ impl BipedOptions {
         }
         let non_negative = [
             ("friction", self.friction),
-            ("max_torque", self.max_torque),
             ("torque_time_constant", self.torque_time_constant),
             ("joint_damping", self.joint_damping),
             ("world_damping", self.world_damping),
@@ -127,11 +133,20 @@ impl BipedOptions {
                 return Err(invalid(name, format!("{value} is not a number >= 0")));
             }
         }
-        if !self.gravity.is_finite() {
-            return Err(invalid(
-                "gravity",
-                format!("{} is not finite", self.gravity),
-            ));
+        // Caps far beyond the robot's range (MATLAB: 3 N m, 9.81 m/s^2, 10 s): past them a
+        // rollout flings the 0.2 kg robot kilometres away, and its drawing spans the flight.
+        let capped = [
+            ("max_torque", self.max_torque, 0.0, MAX_TORQUE),
+            ("gravity", self.gravity, -MAX_GRAVITY, MAX_GRAVITY),
+            ("final_time", self.final_time, 0.0, MAX_FINAL_TIME),
+        ];
+        for (name, value, min, max) in capped {
+            if !(value.is_finite() && (min..=max).contains(&value)) {
+                return Err(invalid(
+                    name,
+                    format!("{value:?} is outside [{min}, {max}]"),
+                ));
+            }
         }
         if !(self.slope.is_finite() && self.slope.abs() < 0.5) {
             return Err(invalid(
