@@ -30,7 +30,8 @@ pub use plant::{Channel, DEFAULT_FULL_SCALE, Plant, PlantError, PlantStep};
 pub use policy::{PolicyController, PolicyControllerError};
 pub use qemu::{
     ElfMemory, FirmwareError, FirmwareKind, INFERENCE_SAMPLES, InferenceRun, QemuDevice,
-    QemuOptions, build_firmware, elf_memory, inference_observations, qemu_available, run_inference,
+    QemuOptions, build_firmware, elf_memory, inference_observations, qemu_available,
+    qemu_test_gate, run_inference,
 };
 pub use session::{
     DirectEpisode, EpisodeReport, HilError, HilOptions, HilReport, accumulate, run_control,

@@ -206,6 +206,24 @@ pub fn qemu_available(options: &QemuOptions) -> bool {
         .is_ok_and(|s| s.success())
 }
 
+/// Whether a test that needs QEMU runs: `Ok(true)` when `qemu-system-arm` runs here, `Ok(false)`
+/// (the test skips, saying so) when it does not, and `Err` with the reason under `CI=true`,
+/// where a QEMU test that cannot run must fail the run (`.ci/run` installs QEMU).
+pub fn qemu_test_gate(options: &QemuOptions) -> Result<bool, String> {
+    if qemu_available(options) {
+        return Ok(true);
+    }
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
+    if ci {
+        return Err(format!(
+            "{} cannot be run and CI is set: a QEMU test must run in CI \
+             (apt-get install qemu-system-arm)",
+            options.program.display()
+        ));
+    }
+    Ok(false)
+}
+
 /// The firmware running under QEMU, its UART0 on QEMU's stdin and stdout.
 pub struct QemuDevice {
     child: Child,

@@ -1,20 +1,26 @@
 //! Online Q-learning on the emulated Cortex-M4F (issue #7, "Done when": the online Q-learning
 //! converges on the emulated device). Skipped, with a message, only where qemu-system-arm is
-//! not installed; .ci/run installs it.
+//! not installed and CI is not set; under `CI=true` a missing QEMU fails it.
 
 use rlfc_core::firmware::{MdpFirmware, online_options};
 use rlfc_core::tabular::{HOMEWORK_ACTIONS, HOMEWORK_STATES};
 use rlfc_firmware_sim::{
     FirmwareKind, MdpHilOptions, QemuDevice, QemuOptions, SimDevice, build_firmware, elf_memory,
-    qemu_available, run_mdp,
+    qemu_test_gate, run_mdp,
 };
 
 #[test]
 fn online_q_learning_converges_on_the_emulated_device_bit_for_bit() {
     let qemu = QemuOptions::default();
-    if !qemu_available(&qemu) {
-        eprintln!("SKIPPED: qemu-system-arm is not installed (apt-get install qemu-system-arm)");
-        return;
+    match qemu_test_gate(&qemu) {
+        Ok(true) => {}
+        Ok(false) => {
+            eprintln!(
+                "SKIPPED: qemu-system-arm is not installed (apt-get install qemu-system-arm)"
+            );
+            return;
+        }
+        Err(reason) => panic!("{reason}"),
     }
     let elf = build_firmware(&FirmwareKind::Mdp).unwrap();
     let options = MdpHilOptions {

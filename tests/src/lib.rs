@@ -3,7 +3,7 @@
 
 use rlfc_core::policy::{Activation, NumberFormat};
 pub use rlfc_firmware_sim::plants::{Cart, NoisePlant};
-use rlfc_firmware_sim::{QemuOptions, qemu_available};
+use rlfc_firmware_sim::{QemuOptions, qemu_test_gate};
 use rlfc_host_sim::policy::{ActorDesc, DenseLayer, QuantizeOptions, encode_f32, quantize};
 
 /// The cart's scripted PD law `u = -2 x - 1.2 x'` written as a policy file exactly: a 2-2-1
@@ -43,13 +43,17 @@ pub fn pd_policy(format: NumberFormat) -> Vec<u8> {
         .bytes
 }
 
-/// Whether QEMU can run here; prints a visible SKIPPED line when it cannot.
+/// Whether QEMU can run here; prints a visible SKIPPED line when it cannot, and fails the test
+/// instead under `CI=true` (`qemu_test_gate`).
 pub fn qemu_or_skip(test: &str) -> bool {
-    let ok = qemu_available(&QemuOptions::default());
-    if !ok {
-        eprintln!(
-            "SKIPPED {test}: qemu-system-arm is not installed (apt-get install qemu-system-arm)"
-        );
+    match qemu_test_gate(&QemuOptions::default()) {
+        Ok(true) => true,
+        Ok(false) => {
+            eprintln!(
+                "SKIPPED {test}: qemu-system-arm is not installed (apt-get install qemu-system-arm)"
+            );
+            false
+        }
+        Err(reason) => panic!("{test}: {reason}"),
     }
-    ok
 }
