@@ -10,6 +10,7 @@ use indicatif::MultiProgress;
 use anyhow::Context;
 
 use crate::agent::Algorithm;
+use crate::bounds::OptionError;
 use crate::nn::gemm::Precision;
 use crate::task13::plan::{self, Plan, Rate};
 use crate::task13::{self, BipedPreset, Task13Config};
@@ -54,7 +55,7 @@ pub struct Task13Args {
     /// AMX tile unit (see `rlfc train --help`).
     #[arg(long, value_enum, default_value = "f32")]
     pub precision: Precision,
-    /// Write each run's resume state every N episodes as well as every 120 s (0: by time only).
+    /// Write each run's resume state every N episodes as well as every 60 s (0: by time only).
     /// The results do not depend on it.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub resume_every_episodes: usize,
@@ -81,8 +82,17 @@ pub struct Task13Args {
 
 impl Task13Args {
     /// The study this command line asks for.
-    pub fn config(&self) -> Task13Config {
+    pub fn config(&self) -> Result<Task13Config, OptionError> {
         let seeds = if self.seed_list.is_empty() {
+            // Checked before the list is built: `--seeds 1000000000000` must not allocate it.
+            let count = usize::try_from(self.seeds).unwrap_or(usize::MAX);
+            crate::bounds::capped(
+                "seeds",
+                count,
+                1,
+                crate::task13::MAX_SEEDS,
+                "each seed trains one run per algorithm",
+            )?;
             (1..=self.seeds).collect()
         } else {
             self.seed_list.clone()
@@ -92,7 +102,7 @@ impl Task13Args {
         } else {
             self.checkpoints.clone()
         };
-        Task13Config {
+        Ok(Task13Config {
             preset: self.preset,
             episodes: self.episodes,
             checkpoints,
@@ -107,7 +117,7 @@ impl Task13Args {
             command: command_line_without("--merge"),
             precision: self.precision,
             resume_every_episodes: self.resume_every_episodes,
-        }
+        })
     }
 }
 
@@ -132,7 +142,7 @@ fn command_line_without(skip: &str) -> String {
 
 /// Runs `rlfc task13`.
 pub fn run(args: Task13Args) -> anyhow::Result<()> {
-    let config = args.config();
+    let config = args.config()?;
     if let Some(script) = &args.plan {
         return plan(&args, &config, script);
     }
