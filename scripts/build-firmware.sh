@@ -3,6 +3,7 @@
 #   scripts/build-firmware.sh mdp                 the online Q-learner (homework MDP)
 #   scripts/build-firmware.sh control POLICY      the control loop with POLICY in flash
 #   scripts/build-firmware.sh infer POLICY        inference only: POLICY's actions over semihosting
+#   scripts/build-firmware.sh period POLICY       one control period's work, timed piece by piece
 # Messages go to stderr; stdout is only the ELF's path. Used by `rlfc hil --qemu` and the QEMU
 # tests. See docs/firmware.md.
 set -euo pipefail
@@ -11,13 +12,13 @@ source "$root/scripts/thumb-env.sh" >&2
 what="${1:-}"
 case "$what" in
   mdp) bin=rlfc-mdp; unset RLFC_POLICY ;;
-  control|infer)
+  control|infer|period)
     [ -n "${2:-}" ] || { echo "build-firmware: $what needs a policy file" >&2; exit 2; }
     [ -f "$2" ] || { echo "build-firmware: no policy file $2" >&2; exit 2; }
     bin=rlfc-$what
     RLFC_POLICY="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"
     export RLFC_POLICY ;;
-  *) echo "usage: $0 mdp | control POLICY | infer POLICY" >&2; exit 2 ;;
+  *) echo "usage: $0 mdp | control POLICY | infer POLICY | period POLICY" >&2; exit 2 ;;
 esac
 target_dir="${RLFC_FIRMWARE_TARGET_DIR:-$root/target/qemu-$THUMB_ROUTE}"
 mkdir -p "$target_dir/images"

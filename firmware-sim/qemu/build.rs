@@ -1,7 +1,7 @@
-//! Puts memory.x on the linker's path and, for the control and inference firmware, embeds the
-//! policy file named by `RLFC_POLICY`: its bytes go to flash and its layer sizes become the
-//! actor's const generics (`$OUT_DIR/policy.rs`, included by src/bin/control.rs and
-//! src/bin/infer.rs).
+//! Puts memory.x on the linker's path and, for the control, inference and period firmware,
+//! embeds the policy file named by `RLFC_POLICY`: its bytes go to flash and its layer sizes become
+//! the actor's const generics (`$OUT_DIR/policy.rs`, included by src/bin/control.rs,
+//! src/bin/infer.rs and src/bin/period.rs).
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -18,7 +18,7 @@ fn main() {
 }
 
 /// The generated module: the policy's bytes, sizes and actor type, or a compile error that
-/// says what is missing (only the control and inference binaries include it).
+/// says what is missing (only the binaries that run a policy include it).
 fn policy_source(out: &std::path::Path) -> String {
     let Some(path) = std::env::var_os("RLFC_POLICY") else {
         return "compile_error!(\"set RLFC_POLICY to a policy file to build the control \

@@ -27,6 +27,8 @@ pub enum FirmwareKind {
     Mdp,
     /// Inference only: this policy file's actions on [`INFERENCE_SAMPLES`] observations.
     Inference(PathBuf),
+    /// One control period's work, timed piece by piece, with this policy file ([`run_period`]).
+    Period(PathBuf),
 }
 
 /// Building or inspecting the firmware failed.
@@ -76,6 +78,7 @@ pub fn build_firmware(kind: &FirmwareKind) -> Result<PathBuf, FirmwareError> {
         FirmwareKind::Control(policy) => command.arg("control").arg(policy),
         FirmwareKind::Mdp => command.arg("mdp"),
         FirmwareKind::Inference(policy) => command.arg("infer").arg(policy),
+        FirmwareKind::Period(policy) => command.arg("period").arg(policy),
     };
     let output = command.output().map_err(|source| FirmwareError::Spawn {
         script: script.display().to_string(),
@@ -379,8 +382,9 @@ pub struct InferenceRun {
     pub memory: ElfMemory,
 }
 
-/// Runs the inference image `elf` under QEMU to its exit and reads what it printed.
-pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, DeviceError> {
+/// Runs `elf` (a firmware that prints over semihosting and exits) under QEMU to its exit, and
+/// returns what it printed; a failing exit or a timeout is an error.
+fn run_to_exit(elf: &Path, options: &QemuOptions) -> Result<String, DeviceError> {
     let exited = |status: String, stderr: String| DeviceError::Exited { status, stderr };
     let mut child = qemu_command(elf, options)
         .args(["-semihosting-config", "enable=on,target=native"])
@@ -422,33 +426,113 @@ pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, 
             format!("{}{}", stderr.trim(), stdout.trim()),
         ));
     }
-    let garbled = || exited(status.to_string(), format!("unexpected output: {stdout}"));
-    let mut actions = Vec::new();
-    let mut summary = None;
-    for line in stdout.lines() {
-        if let Some(rest) = line.strip_prefix("ticks ") {
-            // "ticks T hz H stack S fixed B"
-            let words: Vec<&str> = rest.split_whitespace().collect();
-            let number = |i: usize| words.get(i).and_then(|w| w.parse::<u64>().ok());
-            summary = Some((
-                number(0).ok_or_else(garbled)?,
-                number(2).ok_or_else(garbled)?,
-                number(4).ok_or_else(garbled)?,
-            ));
-        } else {
-            for word in line.split_whitespace() {
-                let bits = u32::from_str_radix(word, 16).map_err(|_| garbled())?;
-                actions.push(f32::from_bits(bits));
-            }
+    Ok(stdout)
+}
+
+/// The f32 values of lines of hexadecimal bit patterns, in order.
+fn hex_f32s<'a>(lines: impl Iterator<Item = &'a str>) -> Option<Vec<f32>> {
+    let mut values = Vec::new();
+    for line in lines {
+        for word in line.split_whitespace() {
+            values.push(f32::from_bits(u32::from_str_radix(word, 16).ok()?));
         }
     }
-    let (ticks, hz, stack) = summary.ok_or_else(garbled)?;
+    Some(values)
+}
+
+/// The numbers after each of `keys` in `line` (`"key value key value ..."`).
+fn keyed_numbers<const N: usize>(line: &str, keys: [&str; N]) -> Option<[u64; N]> {
+    let words: Vec<&str> = line.split_whitespace().collect();
+    let mut out = [0; N];
+    for (value, key) in out.iter_mut().zip(keys) {
+        let at = words.iter().position(|w| *w == key)?;
+        *value = words.get(at + 1)?.parse().ok()?;
+    }
+    Some(out)
+}
+
+/// Instructions in `ticks` of a `hz` device clock under `-icount shift=options.icount_shift`.
+fn ticks_to_instructions(ticks: u64, hz: u64, options: &QemuOptions) -> f64 {
     let ns = ticks as f64 * 1e9 / hz.max(1) as f64;
-    let memory = elf_memory(elf).map_err(|e| exited(status.to_string(), e.to_string()))?;
+    ns / f64::from(1u32 << options.icount_shift)
+}
+
+/// Runs the inference image `elf` under QEMU to its exit and reads what it printed.
+pub fn run_inference(elf: &Path, options: &QemuOptions) -> Result<InferenceRun, DeviceError> {
+    let stdout = run_to_exit(elf, options)?;
+    let garbled = || DeviceError::Exited {
+        status: "exit 0".into(),
+        stderr: format!("unexpected output: {stdout}"),
+    };
+    let (summary, actions): (Vec<&str>, Vec<&str>) =
+        stdout.lines().partition(|l| l.starts_with("ticks "));
+    let actions = hex_f32s(actions.into_iter()).ok_or_else(garbled)?;
+    let [ticks, hz, stack] = summary
+        .first()
+        .and_then(|line| keyed_numbers(line, ["ticks", "hz", "stack"]))
+        .ok_or_else(garbled)?;
+    let memory = elf_memory(elf).map_err(|e| DeviceError::Exited {
+        status: "exit 0".into(),
+        stderr: e.to_string(),
+    })?;
     Ok(InferenceRun {
         actions,
-        instructions: ns / f64::from(1u32 << options.icount_shift),
+        instructions: ticks_to_instructions(ticks, hz, options),
         stack_peak: stack as u32,
         memory,
+    })
+}
+
+/// What the control period firmware (firmware-sim/qemu/src/bin/period.rs) measured: the slowest
+/// of [`INFERENCE_SAMPLES`] periods for each figure, in instructions.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PeriodRun {
+    /// The action frames' values, row-major ([`INFERENCE_SAMPLES`] rows): the probe
+    /// observations' actions saturated to `[-1, 1]`.
+    pub actions: Vec<f32>,
+    /// Decoding the observation frame, byte by byte.
+    pub observation_frame: f64,
+    /// Decoding the tick frame, the control step, encoding and writing the action frame.
+    pub tick: f64,
+    /// The control step alone (observation checks, the actor, saturation).
+    pub step: f64,
+    /// The actor's forward pass alone.
+    pub forward: f64,
+    /// The actor's input normalization and action scaling alone.
+    pub edges: f64,
+    /// Everything of one period but the dense layers: `observation_frame + tick - forward +
+    /// edges`.
+    pub outside_layers: f64,
+    /// Peak stack, bytes.
+    pub stack_peak: u32,
+}
+
+/// Runs the control period image `elf` under QEMU to its exit and reads what it printed.
+pub fn run_period(elf: &Path, options: &QemuOptions) -> Result<PeriodRun, DeviceError> {
+    let stdout = run_to_exit(elf, options)?;
+    let garbled = || DeviceError::Exited {
+        status: "exit 0".into(),
+        stderr: format!("unexpected output: {stdout}"),
+    };
+    let (summary, actions): (Vec<&str>, Vec<&str>) =
+        stdout.lines().partition(|l| l.starts_with("period "));
+    let actions = hex_f32s(actions.into_iter()).ok_or_else(garbled)?;
+    let keys = [
+        "obs", "tick", "step", "forward", "edges", "outside", "hz", "stack",
+    ];
+    let [obs, tick, step, forward, edges, outside, hz, stack] = summary
+        .first()
+        .and_then(|line| keyed_numbers(line, keys))
+        .ok_or_else(garbled)?;
+    let n = |ticks: u64| ticks_to_instructions(ticks, hz, options);
+    Ok(PeriodRun {
+        actions,
+        observation_frame: n(obs),
+        tick: n(tick),
+        step: n(step),
+        forward: n(forward),
+        edges: n(edges),
+        outside_layers: n(outside),
+        stack_peak: stack as u32,
     })
 }
