@@ -175,9 +175,7 @@ impl<F: Firmware> Device for SimDevice<F> {
     }
 
     fn send(&mut self, bytes: &[u8]) -> Result<(), DeviceError> {
-        for &b in bytes {
-            self.firmware.on_byte(b, &mut self.board);
-        }
+        self.firmware.on_bytes(bytes, &mut self.board);
         self.sent += bytes.len();
         Ok(())
     }

@@ -490,7 +490,7 @@ pub struct PeriodRun {
     /// The action frames' values, row-major ([`INFERENCE_SAMPLES`] rows): the probe
     /// observations' actions saturated to `[-1, 1]`.
     pub actions: Vec<f32>,
-    /// Decoding the observation frame, byte by byte.
+    /// Decoding the observation frame.
     pub observation_frame: f64,
     /// Decoding the tick frame, the control step, encoding and writing the action frame.
     pub tick: f64,

@@ -7,8 +7,8 @@ use crate::control::{
 };
 use crate::link::{
     Action, ActionSource, Config, ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats,
-    MAX_ACT, MAX_OBS, Message, Mode, Observation, PROTOCOL_VERSION, SeqEvent, SeqTracker, Stats,
-    Tick,
+    MAX_ACT, MAX_FRAME, MAX_OBS, Message, Mode, Observation, PROTOCOL_VERSION, SeqEvent,
+    SeqTracker, Stats, Tick,
 };
 
 use super::{Board, Firmware, ServiceTimer, send, ticks_from_us};
@@ -31,6 +31,8 @@ pub struct ControlFirmware<C, const OBS: usize, const ACT: usize> {
     latest: Option<Latest<OBS>>,
     fixed_point: bool,
     service: ServiceTimer,
+    /// The reply frame being written.
+    tx: [u8; MAX_FRAME],
 }
 
 /// The newest observation received.
@@ -104,22 +106,36 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             latest: None,
             fixed_point,
             service: ServiceTimer::new(),
+            tx: [0; MAX_FRAME],
         }
     }
 
-    /// Handles one received byte; at the end of a frame, acts on it and writes any reply to
-    /// the board's serial port.
+    /// Handles received bytes, in order; at the end of each frame, acts on it and writes any
+    /// reply to the board's serial port.
+    pub fn on_bytes(&mut self, bytes: &[u8], board: &mut impl Board) {
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            let (frame, tail) = self.decoder.push_slice(rest);
+            rest = tail;
+            if let Some(Ok(message)) = frame {
+                self.handle(message, board);
+            }
+        }
+    }
+
+    /// [`ControlFirmware::on_bytes`] for one byte.
     pub fn on_byte(&mut self, byte: u8, board: &mut impl Board) {
-        let Some(Ok(message)) = self.decoder.push(byte) else {
-            return;
-        };
+        self.on_bytes(&[byte], board);
+    }
+
+    fn handle(&mut self, message: Message, board: &mut impl Board) {
         match message {
             Message::Config(config) => self.configure(&config, board),
             Message::Observation(obs) => self.receive(obs),
             Message::Tick(tick) => self.tick(tick, board),
             Message::StatsRequest => {
                 let stats = self.stats(board);
-                send(board, &Message::Stats(stats));
+                send(board, &Message::Stats(stats), &mut self.tx);
             }
             _ => self.link.unexpected = self.link.unexpected.saturating_add(1),
         }
@@ -159,7 +175,7 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             fixed_point: self.fixed_point,
             status,
         };
-        send(board, &Message::Hello(hello));
+        send(board, &Message::Hello(hello), &mut self.tx);
     }
 
     fn receive(&mut self, obs: Observation) {
@@ -211,6 +227,7 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
                 source,
                 values,
             }),
+            &mut self.tx,
         );
         self.service.record(release, board.now());
     }
@@ -238,8 +255,8 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
 impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> Firmware
     for ControlFirmware<C, OBS, ACT>
 {
-    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B) {
-        ControlFirmware::on_byte(self, byte, board);
+    fn on_bytes<B: Board>(&mut self, bytes: &[u8], board: &mut B) {
+        ControlFirmware::on_bytes(self, bytes, board);
     }
 }
 

@@ -6,9 +6,9 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg32;
 
 use crate::link::{
-    ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats, MAX_MDP_STATES, MdpAction,
-    MdpPolicy, MdpState, MdpStats, Message, Mode, PROTOCOL_VERSION, SeqEvent, SeqTracker, Stats,
-    Tick,
+    ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats, MAX_FRAME, MAX_MDP_STATES,
+    MdpAction, MdpPolicy, MdpState, MdpStats, Message, Mode, PROTOCOL_VERSION, SeqEvent,
+    SeqTracker, Stats, Tick,
 };
 use crate::tabular::{AgentOptions, MdpError, QValue, TabularAgent, UpdateRule};
 
@@ -58,6 +58,8 @@ pub struct MdpFirmware<const MAX_STATES: usize, const MAX_ACTIONS: usize, V = f3
     open: bool,
     stats: MdpStats,
     service: ServiceTimer,
+    /// The reply frame being written.
+    tx: [u8; MAX_FRAME],
 }
 
 impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
@@ -87,6 +89,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             open: false,
             stats: MdpStats::default(),
             service: ServiceTimer::new(),
+            tx: [0; MAX_FRAME],
         })
     }
 
@@ -130,7 +133,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             fixed_point: core::any::type_name::<V>() != "f32",
             status,
         };
-        send(board, &Message::Hello(hello));
+        send(board, &Message::Hello(hello), &mut self.tx);
     }
 
     fn receive(&mut self, state: MdpState) {
@@ -165,7 +168,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             transition: answer.map(|(t, _)| t),
             action: answer.map_or(0, |(_, a)| a),
         };
-        send(board, &Message::MdpAction(reply));
+        send(board, &Message::MdpAction(reply), &mut self.tx);
         self.service.record(start, board.now());
     }
 
@@ -246,20 +249,28 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
 impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue> Firmware
     for MdpFirmware<MAX_STATES, MAX_ACTIONS, V>
 {
-    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B) {
-        let Some(Ok(message)) = self.decoder.push(byte) else {
-            return;
-        };
-        match message {
-            Message::Config(config) => self.configure(&config, board),
-            Message::MdpState(state) => self.receive(state),
-            Message::Tick(tick) => self.tick(tick, board),
-            Message::MdpPolicyRequest => send(board, &Message::MdpPolicy(self.policy())),
-            Message::StatsRequest => {
-                let stats = self.stats(board);
-                send(board, &Message::Stats(stats));
+    fn on_bytes<B: Board>(&mut self, bytes: &[u8], board: &mut B) {
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            let (frame, tail) = self.decoder.push_slice(rest);
+            rest = tail;
+            let Some(Ok(message)) = frame else {
+                continue;
+            };
+            match message {
+                Message::Config(config) => self.configure(&config, board),
+                Message::MdpState(state) => self.receive(state),
+                Message::Tick(tick) => self.tick(tick, board),
+                Message::MdpPolicyRequest => {
+                    let policy = self.policy();
+                    send(board, &Message::MdpPolicy(policy), &mut self.tx);
+                }
+                Message::StatsRequest => {
+                    let stats = self.stats(board);
+                    send(board, &Message::Stats(stats), &mut self.tx);
+                }
+                _ => self.link.unexpected = self.link.unexpected.saturating_add(1),
             }
-            _ => self.link.unexpected = self.link.unexpected.saturating_add(1),
         }
     }
 }

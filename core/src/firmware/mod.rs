@@ -27,18 +27,23 @@ pub trait Board: Clock + Serial {
 
 /// Firmware driven by the bytes its board receives.
 pub trait Firmware {
-    /// Handles one received byte; at the end of a frame, acts on it and writes any reply to
-    /// the board's serial port.
-    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B);
+    /// Handles received bytes, in order; at the end of each frame, acts on it and writes any
+    /// reply to the board's serial port. A frame may be split across calls.
+    fn on_bytes<B: Board>(&mut self, bytes: &[u8], board: &mut B);
+
+    /// [`Firmware::on_bytes`] for one byte.
+    fn on_byte<B: Board>(&mut self, byte: u8, board: &mut B) {
+        self.on_bytes(&[byte], board);
+    }
 }
 
-/// Encodes `message` and writes it to the serial port. A message that does not fit a frame is
-/// a bug in this crate (every message is tested to fit); it is dropped rather than panicking,
-/// and the host notices the missing reply.
-fn send(board: &mut impl Board, message: &Message) {
-    let mut frame = [0u8; MAX_FRAME];
-    if let Ok(n) = encode_frame(message, &mut frame) {
-        board.write(&frame[..n]);
+/// Encodes `message` into `frame` and writes it to the serial port. A message that does not fit
+/// a frame is a bug in this crate (every message is tested to fit); it is dropped rather than
+/// panicking, and the host notices the missing reply. The buffer belongs to the firmware, so
+/// that a reply costs no zeroing of a fresh one.
+fn send(board: &mut impl Board, message: &Message, frame: &mut [u8; MAX_FRAME]) {
+    if let Ok(n) = encode_frame(message, frame) {
+        board.write(frame.get(..n).unwrap_or_default());
     }
 }
 

@@ -16,12 +16,7 @@
 //! of 6 on frames this short detects every error of up to 5 bits, and a random corruption with
 //! probability `1 - 2^-32`.
 
-use crc::{CRC_32_ISCSI, Crc};
-
-use super::message::Message;
-
-/// The frame CRC: CRC-32C, table-driven (a 1 KiB table, in flash on the device).
-pub const FRAME_CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISCSI);
+use super::message::{MAX_OBS, Message, Observation};
 
 /// Bytes of the CRC at the end of the decoded payload.
 pub const CRC_LEN: usize = 4;
@@ -34,6 +29,98 @@ pub const MAX_ENCODED: usize = cobs::max_encoding_length(MAX_PAYLOAD + CRC_LEN);
 
 /// Largest whole frame with both delimiters, bytes: the size of an encode buffer.
 pub const MAX_FRAME: usize = MAX_ENCODED + 2;
+
+/// CRC-32C's polynomial `0x1EDC6F41`, bit-reversed (the CRC is computed least significant bit
+/// first).
+const CRC32C_REFLECTED: u32 = 0x82F6_3B78;
+
+/// `CRC32C_TABLE[k][b]`: the CRC register contribution of byte `b` followed by `k` zero bytes
+/// (slicing by 4: four table lookups per 32-bit word). 4 KiB, in flash on the device.
+static CRC32C_TABLE: [[u32; 256]; 4] = crc32c_tables();
+
+const fn crc32c_tables() -> [[u32; 256]; 4] {
+    let mut t = [[0u32; 256]; 4];
+    let mut b = 0;
+    while b < 256 {
+        let mut c = b as u32;
+        let mut bit = 0;
+        while bit < 8 {
+            c = if c & 1 != 0 {
+                (c >> 1) ^ CRC32C_REFLECTED
+            } else {
+                c >> 1
+            };
+            bit += 1;
+        }
+        t[0][b] = c;
+        b += 1;
+    }
+    let mut k = 1;
+    while k < 4 {
+        let mut b = 0;
+        while b < 256 {
+            let prev = t[k - 1][b];
+            t[k][b] = (prev >> 8) ^ t[0][(prev & 0xFF) as usize];
+            b += 1;
+        }
+        k += 1;
+    }
+    t
+}
+
+/// The CRC-32C register (initial value `0xFFFFFFFF`, no final XOR) after `bytes`, from `crc`.
+#[inline]
+fn crc32c_update(mut crc: u32, bytes: &[u8]) -> u32 {
+    let [t0, t1, t2, t3] = &CRC32C_TABLE;
+    let (words, tail) = bytes.as_chunks::<4>();
+    for word in words {
+        let x = crc ^ u32::from_le_bytes(*word);
+        crc = t3[(x & 0xFF) as usize]
+            ^ t2[((x >> 8) & 0xFF) as usize]
+            ^ t1[((x >> 16) & 0xFF) as usize]
+            ^ t0[(x >> 24) as usize];
+    }
+    for &b in tail {
+        crc = t0[((crc ^ u32::from(b)) & 0xFF) as usize] ^ (crc >> 8);
+    }
+    crc
+}
+
+/// CRC-32C (Castagnoli) of `bytes`: the CRC at the end of every frame's payload.
+pub fn crc32c(bytes: &[u8]) -> u32 {
+    !crc32c_update(!0, bytes)
+}
+
+/// The register after a payload followed by its CRC (little-endian): the same constant for every
+/// payload, so a receiver checks a frame in one pass over payload and CRC.
+const CRC32C_RESIDUE: u32 = {
+    // The register over `[0, crc32c([0])]`, computed bit by bit (no table in a const).
+    let mut crc = !0u32;
+    let mut bytes = [0u8; 5];
+    let mut i = 0;
+    while i < 5 {
+        if i == 1 {
+            // crc32c([0]) = !register after one zero byte.
+            let le = (!crc).to_le_bytes();
+            bytes[1] = le[0];
+            bytes[2] = le[1];
+            bytes[3] = le[2];
+            bytes[4] = le[3];
+        }
+        crc ^= bytes[i] as u32;
+        let mut bit = 0;
+        while bit < 8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ CRC32C_REFLECTED
+            } else {
+                crc >> 1
+            };
+            bit += 1;
+        }
+        i += 1;
+    }
+    crc
+};
 
 /// A frame could not be written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -85,6 +172,11 @@ impl core::fmt::Display for FrameError {
 /// Writes `message` as one frame (both delimiters included) at the start of `out` and returns
 /// its length in bytes.
 ///
+/// The payload is serialized in place at `out[2..]`, its CRC appended, and the stuffing done in
+/// place: every zero becomes the distance to the next one, `out[1]` the distance to the first
+/// (a payload with a run of 254 non-zero bytes, which needs extra code bytes, is stuffed by the
+/// `cobs` crate from a copy instead).
+///
 /// ```
 /// use rlfc_core::link::{encode_frame, Message, Tick, MAX_FRAME};
 /// let mut out = [0u8; MAX_FRAME];
@@ -95,19 +187,73 @@ impl core::fmt::Display for FrameError {
 /// assert!(out[1..n - 1].iter().all(|&b| b != 0));
 /// ```
 pub fn encode_frame(message: &Message, out: &mut [u8]) -> Result<usize, EncodeError> {
-    let mut payload = [0u8; MAX_PAYLOAD + CRC_LEN];
-    let used = postcard::to_slice(message, &mut payload[..MAX_PAYLOAD])
-        .map_err(|_| EncodeError::PayloadTooLong)?
-        .len();
-    let crc = FRAME_CRC.checksum(&payload[..used]);
-    payload[used..used + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    let body = &payload[..used + CRC_LEN];
+    let room = out.len().saturating_sub(2 + CRC_LEN + 1).min(MAX_PAYLOAD);
+    let body = out
+        .get_mut(2..2 + room)
+        .ok_or(EncodeError::BufferTooSmall)?;
+    let used = match postcard::to_slice(message, body) {
+        Ok(payload) => payload.len(),
+        // Too long for the buffer or for the link: say which.
+        Err(_) if room == MAX_PAYLOAD => return Err(EncodeError::PayloadTooLong),
+        Err(_) => return Err(EncodeError::BufferTooSmall),
+    };
+    let end = 2 + used + CRC_LEN;
+    let crc = crc32c(out.get(2..2 + used).ok_or(EncodeError::BufferTooSmall)?);
+    out.get_mut(2 + used..end)
+        .ok_or(EncodeError::BufferTooSmall)?
+        .copy_from_slice(&crc.to_le_bytes());
+    if stuff_in_place(out.get_mut(..end + 1).ok_or(EncodeError::BufferTooSmall)?) {
+        Ok(end + 1)
+    } else {
+        stuff_from_copy(out, used + CRC_LEN)
+    }
+}
 
+/// The general stuffing of the `body` bytes at `out[2..]` (payload and CRC), from a copy: for
+/// runs of 254 non-zero bytes or more, which need a code byte of their own.
+fn stuff_from_copy(out: &mut [u8], body: usize) -> Result<usize, EncodeError> {
+    let mut copy = [0u8; MAX_PAYLOAD + CRC_LEN];
+    let copy = copy.get_mut(..body).ok_or(EncodeError::BufferTooSmall)?;
+    copy.copy_from_slice(out.get(2..2 + body).ok_or(EncodeError::BufferTooSmall)?);
     let (first, rest) = out.split_first_mut().ok_or(EncodeError::BufferTooSmall)?;
     *first = 0;
-    let stuffed = cobs::try_encode(body, rest).map_err(|_| EncodeError::BufferTooSmall)?;
+    let stuffed = cobs::try_encode(copy, rest).map_err(|_| EncodeError::BufferTooSmall)?;
     *rest.get_mut(stuffed).ok_or(EncodeError::BufferTooSmall)? = 0;
     Ok(stuffed + 2)
+}
+
+/// COBS-stuffs `frame[2..len - 1]` in place, `frame[1]` being the first code and `frame[0]`
+/// and `frame[len - 1]` the delimiters; `false` (frame unchanged but for its delimiters) when a
+/// run of non-zero bytes is too long for one code.
+fn stuff_in_place(frame: &mut [u8]) -> bool {
+    let end = frame.len().saturating_sub(1);
+    let mut code_at = 1;
+    for at in 2..end {
+        if frame.get(at) == Some(&0) {
+            let distance = at - code_at;
+            if distance > 254 {
+                return false;
+            }
+            if let Some(code) = frame.get_mut(code_at) {
+                *code = distance as u8;
+            }
+            code_at = at;
+        }
+    }
+    let distance = end - code_at;
+    if distance > 254 {
+        return false;
+    }
+    if let Some(code) = frame.get_mut(code_at) {
+        *code = distance as u8;
+    }
+    if let Some(first) = frame.first_mut() {
+        *first = 0;
+    }
+    if let Some(last) = frame.last_mut() {
+        *last = 0;
+    }
+    true
 }
 
 /// Counters of a [`FrameDecoder`]: every non-empty run of bytes between delimiters lands in
@@ -151,14 +297,24 @@ impl FrameStats {
 pub const FRAME_CAPACITY: usize = MAX_ENCODED;
 
 /// Streaming frame decoder with a fixed `CAP`-byte buffer: feed it bytes as they arrive, one
-/// at a time; at each delimiter that closes a non-empty run it returns the decoded message or
-/// why the run was rejected. Any byte stream is fine: nothing panics, nothing allocates, and
-/// every bad run is counted once in [`FrameDecoder::stats`].
+/// at a time or in slices; at each delimiter that closes a non-empty run it returns the decoded
+/// message or why the run was rejected. Any byte stream is fine: nothing panics, nothing
+/// allocates, and every bad run is counted once in [`FrameDecoder::stats`].
+///
+/// The stuffing is undone as the bytes arrive (the buffer holds the decoded payload and CRC), so
+/// a frame costs one pass over its bytes and one over its payload (the CRC check).
 #[derive(Clone, Debug)]
 pub struct FrameDecoder<const CAP: usize = FRAME_CAPACITY> {
+    /// The decoded bytes of the frame so far (payload, then CRC).
     buf: [u8; CAP],
     len: usize,
-    overflowed: bool,
+    /// Stuffed bytes received since the last delimiter (a run of more than `CAP` is oversize).
+    stuffed: usize,
+    /// Bytes left in the current COBS group (0: the next byte is a code).
+    group: u8,
+    /// The current group ends in a zero (its code was below `0xFF`); written when another
+    /// group follows, dropped at the end of the frame.
+    zero: bool,
     stats: FrameStats,
 }
 
@@ -174,7 +330,9 @@ impl<const CAP: usize> FrameDecoder<CAP> {
         Self {
             buf: [0; CAP],
             len: 0,
-            overflowed: false,
+            stuffed: 0,
+            group: 0,
+            zero: false,
             stats: FrameStats {
                 ok: 0,
                 oversize: 0,
@@ -188,26 +346,92 @@ impl<const CAP: usize> FrameDecoder<CAP> {
     /// Feeds one received byte. Returns `Some` when the byte is a delimiter closing a non-empty
     /// run: the message, or the reason it was rejected.
     pub fn push(&mut self, byte: u8) -> Option<Result<Message, FrameError>> {
-        if byte != 0 {
-            match self.buf.get_mut(self.len) {
-                Some(slot) if !self.overflowed => {
-                    *slot = byte;
-                    self.len += 1;
+        self.push_slice(&[byte]).0
+    }
+
+    /// Feeds received bytes up to the first delimiter that closes a non-empty run, and returns
+    /// that run's message (or why it was rejected) with the bytes not yet fed; `(None, [])` when
+    /// every byte was fed without completing a frame.
+    pub fn push_slice<'b>(
+        &mut self,
+        bytes: &'b [u8],
+    ) -> (Option<Result<Message, FrameError>>, &'b [u8]) {
+        let mut rest = bytes;
+        while let Some((&byte, tail)) = rest.split_first() {
+            if byte == 0 {
+                if let Some(result) = self.finish() {
+                    return (Some(result), tail);
                 }
-                _ => self.overflowed = true,
+                rest = tail;
+                continue;
             }
+            if self.group == 0 {
+                // A code byte: the previous group's zero, then a group of `byte - 1` bytes.
+                self.stuffed += 1;
+                if self.stuffed <= CAP && self.zero {
+                    self.emit(0);
+                }
+                self.group = byte - 1;
+                self.zero = byte != 0xFF;
+                rest = tail;
+                continue;
+            }
+            // Data bytes of the current group, up to its end, the input's end or a delimiter.
+            let take = usize::from(self.group).min(rest.len());
+            let data = rest.get(..take).unwrap_or_default();
+            let used = if self.stuffed + take <= CAP {
+                self.copy_group_bytes(data)
+            } else {
+                // Oversize: only look for the delimiter.
+                data.iter().position(|&b| b == 0).unwrap_or(take)
+            };
+            self.stuffed += used;
+            self.group -= used as u8;
+            rest = rest.get(used..).unwrap_or_default();
+        }
+        (None, rest)
+    }
+
+    /// Appends one decoded byte (within the buffer: `len <= stuffed <= CAP`).
+    #[inline]
+    fn emit(&mut self, byte: u8) {
+        if let Some(slot) = self.buf.get_mut(self.len) {
+            *slot = byte;
+            self.len += 1;
+        }
+    }
+
+    /// Appends `data` up to its first zero (a delimiter) and returns how many bytes it took:
+    /// one pass that copies while it looks (short runs cost no call to `memcpy`).
+    #[inline]
+    fn copy_group_bytes(&mut self, data: &[u8]) -> usize {
+        let room = self.buf.get_mut(self.len..).unwrap_or_default();
+        let mut copied = 0;
+        for (slot, &b) in room.iter_mut().zip(data) {
+            if b == 0 {
+                break;
+            }
+            *slot = b;
+            copied += 1;
+        }
+        self.len += copied;
+        copied
+    }
+
+    /// Closes the current run at a delimiter: `None` for an empty run, else its result (counted).
+    fn finish(&mut self) -> Option<Result<Message, FrameError>> {
+        let (stuffed, group, len) = (self.stuffed, self.group, self.len);
+        (self.stuffed, self.group, self.zero, self.len) = (0, 0, false, 0);
+        if stuffed == 0 {
             return None;
         }
-        if self.len == 0 && !self.overflowed {
-            return None;
-        }
-        let result = if self.overflowed {
+        let result = if stuffed > CAP {
             Err(FrameError::Oversize)
+        } else if group != 0 || len < CRC_LEN {
+            Err(FrameError::Cobs)
         } else {
-            decode_run(&mut self.buf[..self.len])
+            decode_payload(self.buf.get(..len).unwrap_or_default())
         };
-        self.len = 0;
-        self.overflowed = false;
         self.stats.count(&result);
         Some(result)
     }
@@ -223,22 +447,84 @@ impl<const CAP: usize> FrameDecoder<CAP> {
     }
 }
 
-/// Decodes the stuffed bytes of one frame (without delimiters) in place.
-fn decode_run(run: &mut [u8]) -> Result<Message, FrameError> {
-    let len = cobs::decode_in_place(run).map_err(|_| FrameError::Cobs)?;
-    let body = run.get(..len).ok_or(FrameError::Cobs)?;
-    let split = len.checked_sub(CRC_LEN).ok_or(FrameError::Cobs)?;
-    let (payload, crc) = body.split_at(split);
-    let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
-    if FRAME_CRC.checksum(payload) != crc {
+/// Checks the CRC at the end of a decoded frame and decodes the payload before it.
+fn decode_payload(body: &[u8]) -> Result<Message, FrameError> {
+    if crc32c_update(!0, body) != CRC32C_RESIDUE {
         return Err(FrameError::Crc);
     }
-    let (message, rest) =
-        postcard::take_from_bytes::<Message>(payload).map_err(|_| FrameError::Decode)?;
-    if !rest.is_empty() {
-        return Err(FrameError::Decode);
+    let payload = body
+        .get(..body.len().saturating_sub(CRC_LEN))
+        .unwrap_or_default();
+    if let Some(observation) = decode_observation(payload) {
+        return observation.map(Message::Observation);
     }
-    Ok(message)
+    match postcard::take_from_bytes::<Message>(payload) {
+        Ok((message, [])) => Ok(message),
+        _ => Err(FrameError::Decode),
+    }
+}
+
+/// Variant index of [`Message::Observation`].
+const OBSERVATION_TAG: u32 = 2;
+
+/// postcard's decoding of a [`Message::Observation`] payload, written out: `None` when the
+/// payload is another variant. The observation is the frame every control period brings;
+/// through serde, postcard builds its vector element by element and moves the 132-byte value
+/// up through three layers of `Result`, which cost more than half of the frame's decoding on
+/// the Cortex-M4F. Accepts and rejects exactly what `postcard::take_from_bytes::<Message>`
+/// with an empty rest does (differential test below): varints as postcard reads them (up to
+/// 5 bytes for `u32`, `usize::BITS / 7` rounded up for the length, no more bits than the
+/// type), a bool byte 0 or 1, at most [`MAX_OBS`] values.
+fn decode_observation(payload: &[u8]) -> Option<Result<Observation, FrameError>> {
+    let mut rest = payload;
+    if varint(&mut rest, 32) != Some(u64::from(OBSERVATION_TAG)) {
+        return None;
+    }
+    Some(observation_fields(rest).ok_or(FrameError::Decode))
+}
+
+fn observation_fields(mut rest: &[u8]) -> Option<Observation> {
+    let seq = varint(&mut rest, 32)? as u32;
+    let time_us = varint(&mut rest, 32)? as u32;
+    let (&flag, tail) = rest.split_first()?;
+    let sensor_fault = match flag {
+        0 => false,
+        1 => true,
+        _ => return None,
+    };
+    rest = tail;
+    let len = varint(&mut rest, usize::BITS)?;
+    if len > MAX_OBS as u64 || rest.len() as u64 != 4 * len {
+        return None;
+    }
+    let mut values = heapless::Vec::new();
+    for word in rest.as_chunks::<4>().0 {
+        values.push(f32::from_le_bytes(*word)).ok()?;
+    }
+    Some(Observation {
+        seq,
+        time_us,
+        sensor_fault,
+        values,
+    })
+}
+
+/// postcard's varint of a `bits`-bit unsigned integer from the front of `rest`: 7 bits per byte,
+/// least significant first, at most `ceil(bits / 7)` bytes, the last with no bits beyond the
+/// type's (`None` otherwise, or at the end of the input).
+fn varint(rest: &mut &[u8], bits: u32) -> Option<u64> {
+    let max_bytes = bits.div_ceil(7);
+    let last_max = (1u8 << (bits % 7)) - 1;
+    let mut out = 0u64;
+    for i in 0..max_bytes {
+        let (&byte, tail) = rest.split_first()?;
+        *rest = tail;
+        out |= u64::from(byte & 0x7F) << (7 * i);
+        if byte & 0x80 == 0 {
+            return (i + 1 < max_bytes || byte <= last_max).then_some(out);
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -281,14 +567,86 @@ mod tests {
 
     #[test]
     fn crc_is_crc32c_with_its_catalog_check_value() {
-        assert_eq!(FRAME_CRC.checksum(b"123456789"), 0xE306_9283);
+        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
+        let catalog = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+        let mut state = 0x1234_5678u32;
+        for len in 0..300 {
+            let bytes: std::vec::Vec<u8> = (0..len)
+                .map(|_| {
+                    state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    (state >> 24) as u8
+                })
+                .collect();
+            assert_eq!(crc32c(&bytes), catalog.checksum(&bytes), "{len} bytes");
+            let mut sealed = bytes.clone();
+            sealed.extend(crc32c(&bytes).to_le_bytes());
+            assert_eq!(crc32c_update(!0, &sealed), CRC32C_RESIDUE, "{len} bytes");
+        }
+    }
+
+    /// The decoder as it was first written (the whole run buffered, then the `cobs` crate's
+    /// in-place decoding and the catalog CRC): the reference the streaming decoder must match.
+    fn reference_decode<const CAP: usize>(
+        bytes: &[u8],
+    ) -> std::vec::Vec<Result<Message, FrameError>> {
+        let catalog = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+        let mut out = std::vec::Vec::new();
+        let mut run = std::vec::Vec::new();
+        let mut overflowed = false;
+        for &b in bytes {
+            if b != 0 {
+                if run.len() < CAP && !overflowed {
+                    run.push(b);
+                } else {
+                    overflowed = true;
+                }
+                continue;
+            }
+            if run.is_empty() && !overflowed {
+                continue;
+            }
+            let result = if overflowed {
+                Err(FrameError::Oversize)
+            } else {
+                (|| {
+                    let len = cobs::decode_in_place(&mut run).map_err(|_| FrameError::Cobs)?;
+                    let split = len.checked_sub(CRC_LEN).ok_or(FrameError::Cobs)?;
+                    let (payload, crc) = run[..len].split_at(split);
+                    if catalog.checksum(payload) != u32::from_le_bytes(crc.try_into().unwrap()) {
+                        return Err(FrameError::Crc);
+                    }
+                    match postcard::take_from_bytes::<Message>(payload) {
+                        Ok((m, [])) => Ok(m),
+                        _ => Err(FrameError::Decode),
+                    }
+                })()
+            };
+            out.push(result);
+            run.clear();
+            overflowed = false;
+        }
+        out
+    }
+
+    /// A frame as it was first written: payload and CRC copied, stuffed by the `cobs` crate.
+    fn reference_frame(message: &Message) -> std::vec::Vec<u8> {
+        let mut buffer = [0u8; MAX_PAYLOAD];
+        let payload = postcard::to_slice(message, &mut buffer).unwrap().to_vec();
+        let mut body = payload.clone();
+        body.extend(crc32c(&payload).to_le_bytes());
+        let mut stuffed = vec![0u8; cobs::max_encoding_length(body.len())];
+        let n = cobs::encode(&body, &mut stuffed);
+        let mut frame = vec![0u8];
+        frame.extend_from_slice(&stuffed[..n]);
+        frame.push(0);
+        frame
     }
 
     #[test]
     fn tick_frame_has_the_documented_bytes() {
         // postcard: variant 3, seq 300 as varint [0xAC, 0x02].
         let payload = [3u8, 0xAC, 0x02];
-        let crc = FRAME_CRC.checksum(&payload).to_le_bytes();
+        let crc = crc32c(&payload).to_le_bytes();
         let mut body = payload.to_vec();
         body.extend_from_slice(&crc);
         let mut stuffed = [0u8; 16];
@@ -392,6 +750,7 @@ mod tests {
         let full_obs = observation(u32::MAX, &[f32::MIN; MAX_OBS]);
         for m in [Message::Stats(stats), full_obs] {
             let bytes = frame(&m);
+            assert_eq!(bytes, reference_frame(&m));
             assert!(bytes.len() <= MAX_FRAME);
             let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
             assert_eq!(feed(&mut decoder, &bytes), [Ok(m)]);
@@ -451,7 +810,7 @@ mod tests {
     fn a_valid_crc_over_an_unknown_variant_is_a_decode_error() {
         let payload = [200u8, 1, 2];
         let mut body = payload.to_vec();
-        body.extend_from_slice(&FRAME_CRC.checksum(&payload).to_le_bytes());
+        body.extend_from_slice(&crc32c(&payload).to_le_bytes());
         let mut stuffed = [0u8; 16];
         let n = cobs::encode(&body, &mut stuffed);
         let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
@@ -467,7 +826,151 @@ mod tests {
         assert_eq!(*decoder.stats(), FrameStats::default());
     }
 
+    #[test]
+    fn long_runs_of_non_zero_bytes_are_stuffed_like_the_cobs_crate() {
+        // 250 payload bytes: the MdpPolicy below has runs of up to 250 non-zero bytes once its
+        // CRC is appended, past what one COBS code covers.
+        for fill in [1u8, 0x7F, 0xFE] {
+            let m = Message::MdpPolicy(MdpPolicy {
+                greedy: Vec::from_slice(&[fill; MAX_MDP_STATES]).unwrap(),
+                values: Vec::from_slice(
+                    &[f32::from_bits(u32::from_ne_bytes([fill; 4])); MAX_MDP_STATES],
+                )
+                .unwrap(),
+            });
+            assert_eq!(frame(&m), reference_frame(&m));
+            let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
+            assert_eq!(feed(&mut decoder, &frame(&m)), [Ok(m)]);
+        }
+    }
+
+    #[test]
+    fn a_run_too_long_for_one_code_is_stuffed_from_a_copy() {
+        // No message has such a run today; a body of 254 bytes without a zero needs two codes.
+        for (run, zero_at) in [(254usize, None), (253, Some(100)), (254, Some(253))] {
+            let mut body: std::vec::Vec<u8> = (0..run).map(|i| (i % 255 + 1) as u8).collect();
+            if let Some(z) = zero_at {
+                body[z] = 0;
+            }
+            let mut out = [0u8; MAX_FRAME];
+            out[2..2 + run].copy_from_slice(&body);
+            let mut trial = out;
+            let in_place = stuff_in_place(&mut trial[..run + 3]);
+            let n = stuff_from_copy(&mut out, run).unwrap();
+            let mut expected = vec![0u8; cobs::max_encoding_length(run)];
+            let m = cobs::encode(&body, &mut expected);
+            assert_eq!(&out[1..n - 1], &expected[..m]);
+            assert_eq!((out[0], out[n - 1]), (0, 0));
+            assert_eq!(
+                in_place,
+                zero_at.is_some(),
+                "run {run}, zero at {zero_at:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn slices_and_single_bytes_decode_the_same_frames() {
+        let mut stream = std::vec::Vec::new();
+        for seq in 0..20u32 {
+            stream.extend(frame(&observation(seq, &[seq as f32; 29])));
+            stream.extend(frame(&Message::Tick(Tick { seq })));
+        }
+        let mut one = FrameDecoder::<FRAME_CAPACITY>::new();
+        let singles = feed(&mut one, &stream);
+        for chunk in [1usize, 3, 7, 64, 1000] {
+            let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
+            let mut got = std::vec::Vec::new();
+            for piece in stream.chunks(chunk) {
+                let mut rest = piece;
+                while !rest.is_empty() {
+                    let (result, tail) = decoder.push_slice(rest);
+                    got.extend(result);
+                    rest = tail;
+                }
+            }
+            assert_eq!(got, singles, "chunks of {chunk}");
+        }
+        assert_eq!(singles.len(), 40);
+    }
+
     proptest! {
+        #[test]
+        fn the_streaming_decoder_matches_the_reference_on_any_stream(
+            bytes in proptest::collection::vec(any::<u8>(), 0..600),
+            zeros in proptest::collection::vec(any::<usize>(), 0..30),
+        ) {
+            // Random bytes with zeros sprinkled in, so that short runs end in delimiters.
+            let mut bytes = bytes;
+            for z in zeros {
+                if !bytes.is_empty() {
+                    let at = z % bytes.len();
+                    bytes[at] = 0;
+                }
+            }
+            let mut small = FrameDecoder::<16>::new();
+            prop_assert_eq!(feed(&mut small, &bytes), reference_decode::<16>(&bytes));
+            let mut large = FrameDecoder::<FRAME_CAPACITY>::new();
+            prop_assert_eq!(feed(&mut large, &bytes), reference_decode::<FRAME_CAPACITY>(&bytes));
+        }
+
+        #[test]
+        fn frames_have_the_reference_bytes_and_mutated_ones_decode_as_the_reference(
+            seq in any::<u32>(),
+            values in proptest::collection::vec(any::<f32>(), 0..MAX_OBS),
+            mutations in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..6),
+        ) {
+            let m = observation(seq, &values);
+            let mut bytes = frame(&m);
+            prop_assert_eq!(&bytes, &reference_frame(&m));
+            for (at, value) in mutations {
+                let at = at % bytes.len();
+                bytes[at] = value;
+            }
+            let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
+            prop_assert_eq!(feed(&mut decoder, &bytes), reference_decode::<FRAME_CAPACITY>(&bytes));
+        }
+
+        #[test]
+        fn observation_payloads_decode_as_postcard_decodes_them(
+            seq in any::<u32>(),
+            time in any::<u32>(),
+            values in proptest::collection::vec(any::<f32>(), 0..MAX_OBS + 3),
+            edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..4),
+            cut in any::<usize>(),
+            long_tag in any::<bool>(),
+        ) {
+            // A well-formed observation (its vector may be too long), then edits and a cut.
+            let mut payload = if long_tag { vec![0x82, 0x00] } else { vec![2u8] };
+            let mut buffer = [0u8; 16];
+            payload.extend(postcard::to_slice(&seq, &mut buffer).unwrap().iter());
+            payload.extend(postcard::to_slice(&time, &mut buffer).unwrap().iter());
+            payload.push(0);
+            payload.extend(postcard::to_slice(&(values.len() as u32), &mut buffer).unwrap().iter());
+            payload.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            for (at, value) in edits {
+                let at = at % payload.len();
+                payload[at] = value;
+            }
+            payload.truncate(cut % (payload.len() + 1));
+            let reference = match postcard::take_from_bytes::<Message>(&payload) {
+                Ok((m, [])) => Ok(m),
+                _ => Err(FrameError::Decode),
+            };
+            let fast = decode_observation(&payload).map(|r| r.map(Message::Observation));
+            match fast {
+                // Bits, so that NaN values compare.
+                Some(got) => prop_assert_eq!(
+                    format!("{:?}", got.map(|m| postcard::to_slice(&m, &mut [0u8; 300]).map(|b| b.to_vec()))),
+                    format!("{:?}", reference.map(|m| postcard::to_slice(&m, &mut [0u8; 300]).map(|b| b.to_vec())))
+                ),
+                None => prop_assert!(
+                    !matches!(reference, Ok(Message::Observation(_))),
+                    "postcard decoded an observation the fast path did not recognize"
+                ),
+            }
+        }
+
         #[test]
         fn random_bytes_never_panic_and_every_run_is_counted(
             bytes in proptest::collection::vec(any::<u8>(), 0..2000)

@@ -8,8 +8,8 @@ mod message;
 mod sequence;
 
 pub use frame::{
-    CRC_LEN, EncodeError, FRAME_CAPACITY, FRAME_CRC, FrameDecoder, FrameError, FrameStats,
-    MAX_ENCODED, MAX_FRAME, MAX_PAYLOAD, encode_frame,
+    CRC_LEN, EncodeError, FRAME_CAPACITY, FrameDecoder, FrameError, FrameStats, MAX_ENCODED,
+    MAX_FRAME, MAX_PAYLOAD, crc32c, encode_frame,
 };
 pub use message::{
     Action, ActionSource, Config, ConfigStatus, Hello, MAX_ACT, MAX_MDP_STATES, MAX_OBS, MdpAction,

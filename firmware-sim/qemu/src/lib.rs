@@ -173,13 +173,27 @@ impl Board for Qemu {
     }
 }
 
-/// Feeds every byte UART0 receives to `firmware`, forever.
+/// Feeds every byte UART0 receives to `firmware`, forever: gathered up to a frame delimiter (or
+/// a pause in the stream, or 64 bytes), so that the firmware decodes a frame's bytes in one pass.
 pub fn run<F: Firmware>(mut firmware: F) -> ! {
     let mut board = Qemu::take();
+    let mut chunk = [0u8; 64];
     loop {
-        if let Some(byte) = board.read_byte() {
-            firmware.on_byte(byte, &mut board);
+        let mut n = 0;
+        while let Some(slot) = chunk.get_mut(n) {
+            match board.read_byte() {
+                Some(byte) => {
+                    *slot = byte;
+                    n += 1;
+                    if byte == 0 {
+                        break;
+                    }
+                }
+                None if n > 0 => break,
+                None => {}
+            }
         }
+        firmware.on_bytes(&chunk[..n], &mut board);
     }
 }
 

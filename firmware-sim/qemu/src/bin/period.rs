@@ -2,10 +2,10 @@
 //! on the device, with the link frames in RAM instead of on UART0. It builds the same
 //! [`ControlFirmware`] around the actor of the policy embedded in flash (`RLFC_POLICY`) as
 //! src/bin/control.rs, accepts a `Config`, then for each of [`PROBE_SAMPLES`] probe observations
-//! (`rlfc_core::policy::probe`) feeds it the `Observation` frame and the `Tick` frame byte by byte
-//! and times:
+//! (`rlfc_core::policy::probe`) feeds it the `Observation` frame and the `Tick` frame, each as
+//! one slice of bytes (as the board's receive loop hands them over), and times:
 //!
-//! - `obs`: decoding the observation frame (every byte through `on_byte`);
+//! - `obs`: decoding the observation frame;
 //! - `tick`: decoding the tick frame, the control step and encoding and writing the action frame;
 //! - `step`: the control step alone (the loop's own timing: checks, actor, saturation);
 //! - `forward`: the actor's forward pass alone, on the same observation;
@@ -113,9 +113,7 @@ fn main() -> ! {
         seed: 0,
     });
     let n = frame(&config, &mut bytes);
-    bytes[..n]
-        .iter()
-        .for_each(|&b| firmware.on_byte(b, &mut board));
+    firmware.on_bytes(&bytes[..n], &mut board);
 
     let mut state = PROBE_SEED;
     let mut worst = Worst::default();
@@ -136,13 +134,9 @@ fn main() -> ! {
         let before = *firmware.control().stats();
 
         let start = clock.now();
-        bytes[..n_obs]
-            .iter()
-            .for_each(|&b| firmware.on_byte(b, &mut board));
+        firmware.on_bytes(&bytes[..n_obs], &mut board);
         let between = clock.now();
-        tick[..n_tick]
-            .iter()
-            .for_each(|&b| firmware.on_byte(b, &mut board));
+        firmware.on_bytes(&tick[..n_tick], &mut board);
         let end = clock.now();
 
         let step = firmware.control().stats().total_ticks - before.total_ticks;
