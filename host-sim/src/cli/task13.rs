@@ -277,7 +277,7 @@ mod tests {
             "--quiet",
         ])
         .unwrap();
-        let config = original.config();
+        let config = original.config().unwrap();
         let plan = Plan::new(
             &config,
             std::path::Path::new("/bin/rlfc"),
@@ -305,7 +305,7 @@ mod tests {
                 c.resume_every_episodes,
             )
         };
-        assert_eq!(key(&back.config()), key(&config));
+        assert_eq!(key(&back.config().unwrap()), key(&config));
     }
 
     #[test]
