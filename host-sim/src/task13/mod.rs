@@ -522,7 +522,7 @@ pub fn merge(
             })
             .collect();
         let indices: Vec<String> = unfinished.iter().map(|u| u.index.to_string()).collect();
-        anyhow::bail!(
+        bail!(
             "{} of the {} runs in {} {} not finished training: {}. Wait for the tasks, or \
              submit them again (`sbatch --array={} <plan script>`), then merge",
             unfinished.len(),
@@ -650,7 +650,7 @@ pub fn read_stats(
     let path = run.files(out).episodes_csv();
     let mut stats = train::read_episode_log(&path)?;
     if stats.len() < last_checkpoint {
-        anyhow::bail!(
+        bail!(
             "{} has {} episodes, the study's last checkpoint is {last_checkpoint}",
             path.display(),
             stats.len()
