@@ -7,7 +7,7 @@
 //! everything it started (a test process killed from outside leaves its daemons running).
 //!
 //! Needs root and Debian's `slurmctld slurmd slurm-client munge` packages (`.ci/run` installs
-//! them); prints SKIPPED without them.
+//! them); prints SKIPPED without them, and fails under CI=true.
 
 use std::fs;
 use std::net::TcpListener;
@@ -61,6 +61,9 @@ const TOOLS: [&str; 10] = [
 #[test]
 fn a_study_on_slurm_merges_to_the_single_machine_study_even_after_preemption() {
     if let Some(why) = missing_requirement() {
+        // In CI (CI=true, as .ci/run sets) a test that cannot run is a failure, not a skip.
+        let ci = std::env::var("CI").is_ok_and(|v| v == "true" || v == "1");
+        assert!(!ci, "CI=true but the Slurm test cannot run: {why}");
         eprintln!(
             "SKIPPED a_study_on_slurm_merges_to_the_single_machine_study_even_after_preemption: \
              {why} (as root: apt-get install slurmctld slurmd slurm-client munge)"
