@@ -97,8 +97,6 @@ impl Default for BipedOptions {
     }
 }
 
-/// Largest joint torque at action 1, N m: 100x MATLAB's 3.
-pub const MAX_TORQUE: f32 = 300.0;
 /// Largest gravitational acceleration in magnitude, m/s^2: about 10 g.
 pub const MAX_GRAVITY: f32 = 100.0;
 /// Longest episode, s: an hour, 144,000 control steps, every one of them recorded by a render.
@@ -133,10 +131,11 @@ impl BipedOptions {
                 return Err(invalid(name, format!("{value} is not a number >= 0")));
             }
         }
-        // Caps far beyond the robot's range (MATLAB: 3 N m, 9.81 m/s^2, 10 s): past them a
-        // rollout flings the 0.2 kg robot kilometres away, and its drawing spans the flight.
+        // Caps far beyond the robot's range (MATLAB: 9.81 m/s^2, 10 s). A huge torque stays
+        // allowed: it ends in a reported physics fault (tests/biped_termination.rs), and the
+        // drawing of a robot flung far caps its ground marks.
         let capped = [
-            ("max_torque", self.max_torque, 0.0, MAX_TORQUE),
+            ("max_torque", self.max_torque, 0.0, f32::MAX),
             ("gravity", self.gravity, -MAX_GRAVITY, MAX_GRAVITY),
             ("final_time", self.final_time, 0.0, MAX_FINAL_TIME),
         ];
