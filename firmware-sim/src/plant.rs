@@ -1,8 +1,8 @@
 //! The plant on the host side of the link, as the board sees it.
 //!
-//! This mirrors `rlfc_host_sim::env::Env` (reset with a seed, step with an action in
+//! This mirrors `rlfc_host_sim::plant::Env` (reset with a seed, step with an action in
 //! `[-1, 1]`, a reward, terminated vs truncated) so that host-sim's plants plug in through a
-//! thin adapter (`rlfc_host_sim::hil::EnvPlant`). The trait lives here, not in host-sim,
+//! thin adapter (`rlfc_host_sim::deploy::hil::EnvPlant`). The trait lives here, not in host-sim,
 //! because host-sim depends on this crate for `rlfc hil` (docs/architecture.md).
 
 /// How a plant's observation element is measured, which decides how the board quantizes it.

@@ -6,8 +6,8 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use rlfc_host_sim::env::Env;
-use rlfc_host_sim::env::biped::{Biped, BipedOptions, Controller, RandomController};
+use rlfc_host_sim::plant::Env;
+use rlfc_host_sim::plant::biped::{Biped, BipedOptions, Controller, RandomController};
 
 fn step_random(c: &mut Criterion) {
     let mut group = c.benchmark_group("biped");

@@ -8,8 +8,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use rand::RngExt;
 use rand_core::SeedableRng;
 use rlfc_core::tabular::{DpOptions, Mdp, model_len, value_iteration};
-use rlfc_host_sim::mdp::sparse::SparseMdp;
-use rlfc_host_sim::mdp::{DpMethod, HostMdp, solve};
+use rlfc_host_sim::tabular::sparse::SparseMdp;
+use rlfc_host_sim::tabular::{DpMethod, HostMdp, solve};
 
 /// A random MDP: 4 terminal states, every other row 8 successors with random weights and
 /// rewards in [-1, 1] (the same shape as the spec the solver's goal is stated on).

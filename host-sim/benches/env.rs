@@ -3,8 +3,8 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rlfc_host_sim::env::Env;
-use rlfc_host_sim::env::pendulum::Pendulum;
+use rlfc_host_sim::plant::Env;
+use rlfc_host_sim::plant::pendulum::Pendulum;
 
 fn pendulum(c: &mut Criterion) {
     let mut env = Pendulum::new();

@@ -10,7 +10,7 @@ use rlfc_core::policy::{
     Actor2, DenseF32, DenseInt8, DenseInt16, DenseInt32, Layer, NumberFormat, Policy,
 };
 use rlfc_firmware_sim::PolicyBytes;
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     InitStyle, QuantizeOptions, encode_f32, quantize, random_actor, random_observations,
 };
 

@@ -13,8 +13,8 @@
 use std::path::PathBuf;
 
 use rlfc_core::policy::Activation;
-use rlfc_host_sim::env::{EnvKind, make};
-use rlfc_host_sim::policy::{ActorDesc, LoadedPolicy, load};
+use rlfc_host_sim::deploy::{ActorDesc, LoadedPolicy, load};
+use rlfc_host_sim::plant::{PlantKind, make};
 
 const HEADROOM: f32 = 2.0;
 const CODES: f32 = 32767.0;
@@ -27,7 +27,7 @@ fn policy_file(algorithm: &str) -> PathBuf {
 
 /// Observations the f32 policy sees on the biped, episodes from `first_seed` on.
 fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> anyhow::Result<Vec<f32>> {
-    let mut env = make(EnvKind::Biped)?;
+    let mut env = make(PlantKind::Biped)?;
     policy.record_observations(env.as_mut(), first_seed, rows)
 }
 

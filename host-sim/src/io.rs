@@ -2,10 +2,46 @@
 
 use std::fs;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use serde::Serialize;
+
+/// A file could not be written, or will not be writable. (The I/O error is part of the message,
+/// not a `source`, so that an error chain prints it once.)
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FileError {
+    /// A step of the write failed: `what` names the step and the path.
+    #[error("{what}: {error}")]
+    Io {
+        /// The step and its path, e.g. `writing out/summary.json`.
+        what: String,
+        /// The I/O error.
+        error: std::io::Error,
+    },
+    /// The path names a directory.
+    #[error("{} is a directory, not a file", .0.display())]
+    IsDirectory(PathBuf),
+    /// The nearest existing ancestor of the path is not a directory.
+    #[error("cannot write {}: {} is not a directory", .path.display(), .dir.display())]
+    NotUnderDirectory {
+        /// The path asked for.
+        path: PathBuf,
+        /// Its nearest existing ancestor.
+        dir: PathBuf,
+    },
+    /// The value does not encode as JSON.
+    #[error("encoding JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// `result`'s error as [`FileError::Io`] for the step `what`.
+fn step<T>(result: std::io::Result<T>, what: impl FnOnce() -> String) -> Result<T, FileError> {
+    result.map_err(|error| FileError::Io {
+        what: what(),
+        error,
+    })
+}
 
 /// Temporary files of [`write_atomic`] are named `.rlfc-NAME.XXXXXX.tmp`: a process killed
 /// between their creation and the rename leaves one, which [`remove_stale_temps`] removes.
@@ -40,36 +76,42 @@ pub fn remove_stale_temps(dir: &Path) -> std::io::Result<usize> {
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory is written,
 /// flushed to disk and renamed over `path`. Readers see the old file or the new one, never a
 /// mixture. Creates the parent directory if needed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    fs::create_dir_all(dir).with_context(|| format!("creating directory {}", dir.display()))?;
+    step(fs::create_dir_all(dir), || {
+        format!("creating directory {}", dir.display())
+    })?;
     let name = path
         .file_name()
         .map_or("file".into(), |n| n.to_string_lossy());
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&format!("{TEMP_PREFIX}{name}."))
-        .suffix(TEMP_SUFFIX)
-        .tempfile_in(dir)
-        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
-    tmp.write_all(bytes)
-        .with_context(|| format!("writing {}", path.display()))?;
-    tmp.as_file()
-        .sync_all()
-        .with_context(|| format!("syncing {}", path.display()))?;
-    tmp.persist(path)
-        .with_context(|| format!("renaming into {}", path.display()))?;
+    let mut tmp = step(
+        tempfile::Builder::new()
+            .prefix(&format!("{TEMP_PREFIX}{name}."))
+            .suffix(TEMP_SUFFIX)
+            .tempfile_in(dir),
+        || format!("creating a temporary file in {}", dir.display()),
+    )?;
+    step(tmp.write_all(bytes), || {
+        format!("writing {}", path.display())
+    })?;
+    step(tmp.as_file().sync_all(), || {
+        format!("syncing {}", path.display())
+    })?;
+    step(tmp.persist(path).map_err(|e| e.error), || {
+        format!("renaming into {}", path.display())
+    })?;
     Ok(())
 }
 
 /// Checks, before the work that produces it, that a file can be written at `path`: it is not
 /// a directory, and its nearest existing ancestor is a directory that takes a new file (tried
 /// with a temporary file, removed again). Creates nothing that stays.
-pub fn check_writable(path: &Path) -> anyhow::Result<()> {
+pub fn check_writable(path: &Path) -> Result<(), FileError> {
     if path.is_dir() {
-        anyhow::bail!("{} is a directory, not a file", path.display());
+        return Err(FileError::IsDirectory(path.to_path_buf()));
     }
     let mut dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -82,28 +124,29 @@ pub fn check_writable(path: &Path) -> anyhow::Result<()> {
         };
     }
     if !dir.is_dir() {
-        anyhow::bail!(
-            "cannot write {}: {} is not a directory",
-            path.display(),
-            dir.display()
-        );
+        return Err(FileError::NotUnderDirectory {
+            path: path.to_path_buf(),
+            dir: dir.to_path_buf(),
+        });
     }
-    tempfile::Builder::new()
-        .prefix(".rlfc-check")
-        .tempfile_in(dir)
-        .map(drop)
-        .with_context(|| {
+    step(
+        tempfile::Builder::new()
+            .prefix(".rlfc-check")
+            .tempfile_in(dir)
+            .map(drop),
+        || {
             format!(
                 "cannot write {}: {} is not writable",
                 path.display(),
                 dir.display()
             )
-        })
+        },
+    )
 }
 
 /// Writes `value` as pretty JSON (with a trailing newline) to `path` atomically.
-pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> anyhow::Result<()> {
-    let mut text = serde_json::to_string_pretty(value).context("encoding JSON")?;
+pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<(), FileError> {
+    let mut text = serde_json::to_string_pretty(value)?;
     text.push('\n');
     write_atomic(path, text.as_bytes())
 }

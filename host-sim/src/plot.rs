@@ -6,9 +6,25 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use anyhow::{Context, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+
+use crate::io::FileError;
+
+/// A figure could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlotError {
+    /// The drawing backend failed.
+    #[error("{0}")]
+    Draw(String),
+    /// The file name ends neither in `.png` nor in `.svg`.
+    #[error("cannot draw {}: use a .png or .svg file name", .0.display())]
+    Format(PathBuf),
+    /// The file could not be written.
+    #[error(transparent)]
+    File(#[from] FileError),
+}
 
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 const FONT: &str = "sans-serif";
@@ -128,7 +144,7 @@ impl Figure {
     }
 
     /// Renders the figure to `path`; the format follows the extension (`.png` or `.svg`).
-    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn save(&self, path: &Path) -> Result<(), PlotError> {
         let size = (self.width, self.panel_height * self.rows() as u32);
         save(self, path, size)
     }
@@ -136,13 +152,13 @@ impl Figure {
 
 /// A picture [`save`] can render on the PNG and the SVG backend.
 trait Draw {
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>
     where
         DB::ErrorType: 'static;
 }
 
 impl Draw for Figure {
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>
     where
         DB::ErrorType: 'static,
     {
@@ -157,7 +173,7 @@ impl Draw for Figure {
 
 /// Renders `picture` to `path` at `size` pixels; the format follows the extension (`.png` or
 /// `.svg`). Rendered beside the target and renamed over it.
-fn save(picture: &impl Draw, path: &Path, size: (u32, u32)) -> anyhow::Result<()> {
+fn save(picture: &impl Draw, path: &Path, size: (u32, u32)) -> Result<(), PlotError> {
     register_fonts();
     let ext = path
         .extension()
@@ -169,19 +185,23 @@ fn save(picture: &impl Draw, path: &Path, size: (u32, u32)) -> anyhow::Result<()
         "png" => {
             let root = BitMapBackend::new(&tmp, size).into_drawing_area();
             picture.draw(&root)?;
-            root.present().context("encoding PNG")?;
+            root.present()
+                .map_err(|e| PlotError::Draw(format!("encoding PNG: {e}")))?;
         }
         "svg" => {
             let root = SVGBackend::new(&tmp, size).into_drawing_area();
             picture.draw(&root)?;
-            root.present().context("writing SVG")?;
+            root.present()
+                .map_err(|e| PlotError::Draw(format!("writing SVG: {e}")))?;
         }
-        _ => bail!(
-            "cannot draw {}: use a .png or .svg file name",
-            path.display()
-        ),
+        _ => return Err(PlotError::Format(path.to_path_buf())),
     }
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+    std::fs::rename(&tmp, path).map_err(|error| {
+        PlotError::File(FileError::Io {
+            what: format!("renaming into {}", path.display()),
+            error,
+        })
+    })
 }
 
 /// A grid of values in `[0, 1]` drawn as coloured cells with their percentages (e.g. a walk
@@ -212,14 +232,14 @@ pub struct HeatMaps {
 
 impl HeatMaps {
     /// Renders the maps to `path` (`.png` or `.svg`).
-    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn save(&self, path: &Path) -> Result<(), PlotError> {
         let size = (520 * self.maps.len().max(1) as u32, 440);
         save(self, path, size)
     }
 }
 
 impl Draw for HeatMaps {
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()>
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError>
     where
         DB::ErrorType: 'static,
     {
@@ -256,7 +276,7 @@ fn rate_colour(v: f64) -> RGBColor {
 fn draw_heat_map<DB: DrawingBackend>(
     map: &HeatMap,
     area: &DrawingArea<DB, Shift>,
-) -> anyhow::Result<()>
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -334,19 +354,19 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-fn plot_err<E: std::error::Error + Send + Sync + 'static>(
-    e: DrawingAreaErrorKind<E>,
-) -> anyhow::Error {
-    anyhow::anyhow!("drawing failed: {e}")
+fn plot_err<E: std::error::Error + Send + Sync + 'static>(e: DrawingAreaErrorKind<E>) -> PlotError {
+    PlotError::Draw(format!("drawing failed: {e}"))
 }
 
-fn temp_sibling(path: &Path, ext: &str) -> anyhow::Result<PathBuf> {
+fn temp_sibling(path: &Path, ext: &str) -> Result<PathBuf, PlotError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    std::fs::create_dir_all(&dir)
-        .with_context(|| format!("creating directory {}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(|error| FileError::Io {
+        what: format!("creating directory {}", dir.display()),
+        error,
+    })?;
     let stem = path
         .file_stem()
         .and_then(|s| s.to_str())
@@ -422,7 +442,7 @@ pub fn tick_label(v: f64) -> String {
 fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     area: &DrawingArea<DB, Shift>,
-) -> anyhow::Result<()>
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {

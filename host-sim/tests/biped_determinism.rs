@@ -1,8 +1,10 @@
 //! Same seed, same episode, bit for bit: across two runs, after other episodes (the
 //! clone-restore reset), and against a freshly built plant.
 
-use rlfc_host_sim::env::Env;
-use rlfc_host_sim::env::biped::{Biped, BipedOptions, Controller, InitialState, RandomController};
+use rlfc_host_sim::plant::Env;
+use rlfc_host_sim::plant::biped::{
+    Biped, BipedOptions, Controller, InitialState, RandomController,
+};
 
 /// The whole episode's observations and rewards as bits, under seeded random actions.
 fn episode_bits(biped: &mut Biped, seed: u64) -> Vec<u32> {

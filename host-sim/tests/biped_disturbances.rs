@@ -2,13 +2,13 @@
 //! the actuator delay shifts the torques, the sensor bias offsets the measurements, and none of
 //! them moves the other random draws of an episode. Variations rebuild the plant.
 
-use rlfc_host_sim::env::biped::model::mass_properties;
-use rlfc_host_sim::env::biped::{
+use rlfc_host_sim::plant::biped::model::mass_properties;
+use rlfc_host_sim::plant::biped::{
     Biped, BipedOptions, Controller, N_JOINTS, PushTime, SAMPLE_TIME, StandingPd, StepReport,
     obs as idx,
 };
-use rlfc_host_sim::env::pendulum::Pendulum;
-use rlfc_host_sim::env::{Axis, Env, EnvError};
+use rlfc_host_sim::plant::pendulum::Pendulum;
+use rlfc_host_sim::plant::{Axis, Env, EnvError};
 
 /// Runs an episode with the action `action(step)` for `steps` steps (or to its end) and returns
 /// every observation and the plant's report after each step.

@@ -2,8 +2,8 @@
 //! action a perturbed leg loses energy and settles, never swinging with growing amplitude; the
 //! damping and the torque lag are the ones MATLAB specifies.
 
-use rlfc_host_sim::env::Env;
-use rlfc_host_sim::env::biped::{Biped, BipedOptions, InitialState, LegAngles};
+use rlfc_host_sim::plant::Env;
+use rlfc_host_sim::plant::biped::{Biped, BipedOptions, InitialState, LegAngles};
 
 fn rig(joint_damping: f32, gravity: f32) -> BipedOptions {
     BipedOptions {

@@ -1,8 +1,8 @@
 //! Under the standing PD posture controller the biped stays up for the whole 10 s episode, with
 //! its joints together (< 1 mm) and its feet on, not in, the ground (< 2 mm) at every step.
 
-use rlfc_host_sim::env::Env;
-use rlfc_host_sim::env::biped::{Biped, BipedOptions, Controller, StandingPd};
+use rlfc_host_sim::plant::Env;
+use rlfc_host_sim::plant::biped::{Biped, BipedOptions, Controller, StandingPd};
 
 /// Runs one PD episode; returns (steps, max joint separation, max foot penetration).
 fn stand(biped: &mut Biped, seed: u64) -> (usize, f32, f32) {

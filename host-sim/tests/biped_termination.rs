@@ -1,10 +1,10 @@
 //! Every way an episode ends: a fall by height, a fall by pitch, a physics fault (injected, and
 //! from an absurd option), the time limit; and every way a call is refused.
 
-use rlfc_host_sim::env::biped::{
+use rlfc_host_sim::plant::biped::{
     Biped, BipedOptions, Controller, Fault, InitialState, LegAngles, StandingPd, Termination,
 };
-use rlfc_host_sim::env::{Env, EnvError};
+use rlfc_host_sim::plant::{Env, EnvError};
 
 fn biped(options: BipedOptions) -> (Biped, Vec<f32>) {
     let b = Biped::new(options).expect("options build");

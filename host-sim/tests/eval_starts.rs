@@ -3,10 +3,10 @@
 
 use std::collections::HashSet;
 
-use rlfc_host_sim::env::{EnvError, EnvKind, make};
+use rlfc_host_sim::plant::{EnvError, PlantKind, make};
 use rlfc_host_sim::train::{distinct_eval_seeds, eval_seeds, start_fingerprint};
 
-fn first_obs(kind: EnvKind, seed: u64) -> Vec<u32> {
+fn first_obs(kind: PlantKind, seed: u64) -> Vec<u32> {
     let mut env = make(kind).unwrap();
     let mut obs = vec![0.0; env.spec().obs_dim()];
     env.reset(seed, &mut obs).unwrap();
@@ -17,7 +17,7 @@ fn first_obs(kind: EnvKind, seed: u64) -> Vec<u32> {
 fn plain_biped_seeds_repeat_the_rest_pose_and_distinct_ones_do_not() {
     let plain: HashSet<Vec<u32>> = eval_seeds(20)
         .into_iter()
-        .map(|s| first_obs(EnvKind::Biped, s))
+        .map(|s| first_obs(PlantKind::Biped, s))
         .collect();
     assert!(
         plain.len() < 20,
@@ -25,14 +25,14 @@ fn plain_biped_seeds_repeat_the_rest_pose_and_distinct_ones_do_not() {
         plain.len()
     );
 
-    let mut env = make(EnvKind::Biped).unwrap();
+    let mut env = make(PlantKind::Biped).unwrap();
     let starts = distinct_eval_seeds(env.as_mut(), 20).unwrap();
     assert_eq!(starts.seeds.len(), 20);
     assert!(starts.scanned > 20);
     let distinct: HashSet<Vec<u32>> = starts
         .seeds
         .iter()
-        .map(|&s| first_obs(EnvKind::Biped, s))
+        .map(|&s| first_obs(PlantKind::Biped, s))
         .collect();
     assert_eq!(distinct.len(), 20);
     // The fingerprint tells the same starts apart as the bits do.
@@ -40,7 +40,7 @@ fn plain_biped_seeds_repeat_the_rest_pose_and_distinct_ones_do_not() {
         .seeds
         .iter()
         .map(|&s| {
-            let bits = first_obs(EnvKind::Biped, s);
+            let bits = first_obs(PlantKind::Biped, s);
             let obs: Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();
             start_fingerprint(&obs)
         })
@@ -52,7 +52,7 @@ fn plain_biped_seeds_repeat_the_rest_pose_and_distinct_ones_do_not() {
 
 #[test]
 fn pendulum_starts_are_all_distinct_so_its_seeds_are_the_plain_ones() {
-    let mut env = make(EnvKind::Pendulum).unwrap();
+    let mut env = make(PlantKind::Pendulum).unwrap();
     let starts = distinct_eval_seeds(env.as_mut(), 10).unwrap();
     assert_eq!(starts.seeds, eval_seeds(10));
     assert_eq!(starts.scanned, 10);
@@ -62,9 +62,9 @@ fn pendulum_starts_are_all_distinct_so_its_seeds_are_the_plain_ones() {
 /// says so, not an endless search.
 #[test]
 fn a_plant_without_enough_distinct_starts_is_a_clear_error() {
-    struct Fixed(rlfc_host_sim::env::EnvSpec);
-    impl rlfc_host_sim::env::Env for Fixed {
-        fn spec(&self) -> &rlfc_host_sim::env::EnvSpec {
+    struct Fixed(rlfc_host_sim::plant::EnvSpec);
+    impl rlfc_host_sim::plant::Env for Fixed {
+        fn spec(&self) -> &rlfc_host_sim::plant::EnvSpec {
             &self.0
         }
         fn reset(&mut self, _seed: u64, obs: &mut [f32]) -> Result<(), EnvError> {
@@ -75,11 +75,11 @@ fn a_plant_without_enough_distinct_starts_is_a_clear_error() {
             &mut self,
             _action: &[f32],
             _obs: &mut [f32],
-        ) -> Result<rlfc_host_sim::env::Step, EnvError> {
+        ) -> Result<rlfc_host_sim::plant::Step, EnvError> {
             Err(EnvError::NotRunning)
         }
     }
-    let spec = make(EnvKind::Pendulum).unwrap().spec().clone();
+    let spec = make(PlantKind::Pendulum).unwrap().spec().clone();
     let mut env = Fixed(spec);
     assert_eq!(distinct_eval_seeds(&mut env, 1).unwrap().seeds.len(), 1);
     let err = distinct_eval_seeds(&mut env, 2).unwrap_err();

@@ -3,7 +3,7 @@
 //! run and land in one report.
 
 use rlfc_host_sim::cli::homework::{HomeworkArgs, run};
-use rlfc_host_sim::task13::BipedPreset;
+use rlfc_host_sim::study::BipedPreset;
 
 #[test]
 fn the_homework_runs_end_to_end_into_one_report() {

@@ -388,7 +388,7 @@ fn homework_writes_its_outputs_and_answers_task_12() {
         assert!(text.contains(task), "{task} missing");
     }
     assert!(text.contains("cumulativeReward = sum(Data.Reward)"));
-    for file in rlfc_host_sim::mdp::homework::OUTPUT_FILES {
+    for file in rlfc_host_sim::tabular::homework::OUTPUT_FILES {
         let len = std::fs::metadata(dir.path().join(file)).map_or(0, |m| m.len());
         assert!(len > 0, "{file} missing or empty");
     }

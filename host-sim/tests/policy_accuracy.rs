@@ -3,7 +3,7 @@
 //! max absolute error <= 1 % of the action range).
 
 use rlfc_core::policy::NumberFormat;
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     ActorDesc, ErrorStats, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, measure_error,
     quantize, random_actor, random_observations,
 };

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use rlfc_core::policy::{NumberFormat, Policy, PolicyError};
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     InitStyle, QuantizeOptions, encode_f32, quantize, random_actor, random_observations,
 };
 

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use rlfc_core::policy::upgrade::version;
-use rlfc_host_sim::policy::LoadedPolicy;
+use rlfc_host_sim::deploy::LoadedPolicy;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/policy-format-1")

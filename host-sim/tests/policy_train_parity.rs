@@ -4,10 +4,10 @@
 
 use rand_core::SeedableRng;
 use rand_pcg::Pcg64Mcg;
-use rlfc_host_sim::nn::{Activation, Init, Mlp, MlpSpec};
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     ActorMetadata, LoadedPolicy, compare_forward, encode_f32, random_observations,
 };
+use rlfc_host_sim::nn::{Activation, Init, Mlp, MlpSpec};
 use rlfc_host_sim::train::ActorFile;
 
 fn actor(hidden: &[usize], init: Init, seed: u64) -> Mlp {

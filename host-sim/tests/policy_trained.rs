@@ -7,10 +7,10 @@
 use std::path::PathBuf;
 
 use rlfc_core::policy::NumberFormat;
-use rlfc_host_sim::env::{EnvKind, make};
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     ActorDesc, LoadedPolicy, QuantizeOptions, load, measure_error, quantize,
 };
+use rlfc_host_sim::plant::{PlantKind, make};
 
 fn policy_file(algorithm: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -20,7 +20,7 @@ fn policy_file(algorithm: &str) -> PathBuf {
 
 /// Observations the f32 policy sees on the biped, episodes from `first_seed` on.
 fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> Vec<f32> {
-    let mut env = make(EnvKind::Biped).unwrap();
+    let mut env = make(PlantKind::Biped).unwrap();
     policy
         .record_observations(env.as_mut(), first_seed, rows)
         .unwrap()

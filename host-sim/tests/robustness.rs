@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use rlfc_host_sim::env::biped::BipedOptions;
+use rlfc_host_sim::plant::biped::BipedOptions;
 use rlfc_host_sim::progress::Progress;
 use rlfc_host_sim::robustness::{
     self, Board, Group, PairSweep, Plan, PolicyEntry, Side, Study, Sweep,

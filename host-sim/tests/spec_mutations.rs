@@ -5,8 +5,8 @@
 
 use proptest::prelude::*;
 use rlfc_core::tabular::DpOptions;
-use rlfc_host_sim::mdp::spec::{SpecFormat, parse_spec};
-use rlfc_host_sim::mdp::{DpMethod, solve};
+use rlfc_host_sim::tabular::spec::{SpecFormat, parse_spec};
+use rlfc_host_sim::tabular::{DpMethod, solve};
 
 fn example(name: &str) -> String {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

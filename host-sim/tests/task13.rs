@@ -5,8 +5,8 @@
 
 use indicatif::MultiProgress;
 use rlfc_host_sim::agent::Algorithm;
-use rlfc_host_sim::policy::LoadedPolicy;
-use rlfc_host_sim::task13::{self, BipedPreset, Task13Config};
+use rlfc_host_sim::deploy::LoadedPolicy;
+use rlfc_host_sim::study::{self, BipedPreset, Task13Config};
 use rlfc_host_sim::train::Start;
 
 fn config(out: &std::path::Path) -> Task13Config {
@@ -31,7 +31,7 @@ fn config(out: &std::path::Path) -> Task13Config {
 fn a_tiny_study_trains_evaluates_exports_and_reports() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path());
-    let outcome = task13::run(&cfg, &MultiProgress::new(), true).unwrap();
+    let outcome = study::run(&cfg, &MultiProgress::new(), true).unwrap();
 
     // Two runs, each evaluated at every checkpoint (3, 4, 5, 6) on the same seeds.
     assert_eq!(outcome.runs.len(), 2);
@@ -83,7 +83,7 @@ fn a_tiny_study_trains_evaluates_exports_and_reports() {
     }
 
     // Again: the finished runs are not trained again and the numbers are the same.
-    let again = task13::run(&cfg, &MultiProgress::new(), true).unwrap();
+    let again = study::run(&cfg, &MultiProgress::new(), true).unwrap();
     for (a, b) in outcome.runs.iter().zip(&again.runs) {
         assert_eq!(
             a.wall_seconds,
@@ -110,7 +110,7 @@ fn a_tiny_study_trains_evaluates_exports_and_reports() {
         randomize: "mass=0.8:1.2".parse().unwrap(),
         ..cfg.clone()
     };
-    let err = task13::run(&randomized, &MultiProgress::new(), true).unwrap_err();
+    let err = study::run(&randomized, &MultiProgress::new(), true).unwrap_err();
     assert!(
         format!("{err:#}").contains("choose another --out"),
         "{err:#}"
@@ -126,7 +126,7 @@ fn a_randomized_study_with_robustness_reports_both() {
         robustness: true,
         ..config(dir.path())
     };
-    let outcome = task13::run(&cfg, &MultiProgress::new(), true).unwrap();
+    let outcome = study::run(&cfg, &MultiProgress::new(), true).unwrap();
     // Run directories are recorded relative to the study.
     let run_dir = &dir.path().join(&outcome.runs[0].dir);
     let options: rlfc_host_sim::train::RunConfig =
@@ -153,7 +153,7 @@ fn bad_requests_are_refused_with_a_message() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config(dir.path());
     cfg.checkpoints = vec![10];
-    let err = task13::run(&cfg, &MultiProgress::new(), true).unwrap_err();
+    let err = study::run(&cfg, &MultiProgress::new(), true).unwrap_err();
     assert!(
         err.to_string()
             .starts_with("checkpoints = 10 is out of range"),
@@ -161,7 +161,7 @@ fn bad_requests_are_refused_with_a_message() {
     );
     cfg.checkpoints = vec![3];
     cfg.seeds.clear();
-    assert!(task13::run(&cfg, &MultiProgress::new(), true).is_err());
+    assert!(study::run(&cfg, &MultiProgress::new(), true).is_err());
     // Nothing was written for a refused request.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
@@ -169,21 +169,21 @@ fn bad_requests_are_refused_with_a_message() {
 #[test]
 fn runs_trained_one_per_invocation_merge_into_the_study_of_one_invocation() {
     let single = tempfile::tempdir().unwrap();
-    task13::run(&config(single.path()), &MultiProgress::new(), true).unwrap();
+    study::run(&config(single.path()), &MultiProgress::new(), true).unwrap();
 
     let split = tempfile::tempdir().unwrap();
     let cfg = config(split.path());
-    let merge = || task13::merge(&cfg, &MultiProgress::new(), true);
+    let merge = || study::merge(&cfg, &MultiProgress::new(), true);
     let err = merge().unwrap_err().to_string();
     assert!(
         err.contains("2 of the 2 runs") && err.contains("ddpg-seed7 (array task 0, not started)"),
         "{err}"
     );
-    let err = task13::run_one(&cfg, "td3-seed8", &MultiProgress::new(), true).unwrap_err();
+    let err = study::run_one(&cfg, "td3-seed8", &MultiProgress::new(), true).unwrap_err();
     assert!(err.to_string().contains("ddpg-seed7, td3-seed7"), "{err}");
 
     // One run: only its own directory is written.
-    let one = task13::run_one(&cfg, "td3-seed7", &MultiProgress::new(), true).unwrap();
+    let one = study::run_one(&cfg, "td3-seed7", &MultiProgress::new(), true).unwrap();
     assert_eq!(one.start, Some(Start::Fresh));
     let names = |d: &std::path::Path| -> Vec<String> {
         let mut n: Vec<String> = std::fs::read_dir(d)
@@ -198,8 +198,8 @@ fn runs_trained_one_per_invocation_merge_into_the_study_of_one_invocation() {
     let err = merge().unwrap_err().to_string();
     assert!(err.contains("1 of the 2 runs"), "{err}");
 
-    task13::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
-    let again = task13::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
+    study::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
+    let again = study::run_one(&cfg, "ddpg-seed7", &MultiProgress::new(), true).unwrap();
     assert_eq!(again.start, None, "a finished run is not trained again");
     let merged = merge().unwrap();
     assert!(merged.runs.iter().all(|r| !r.trained_now));

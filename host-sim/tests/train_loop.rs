@@ -5,14 +5,14 @@
 use std::path::Path;
 
 use rlfc_host_sim::agent::{Algorithm, Preset};
-use rlfc_host_sim::env::EnvKind;
-use rlfc_host_sim::env::pendulum::Pendulum;
+use rlfc_host_sim::plant::PlantKind;
+use rlfc_host_sim::plant::pendulum::Pendulum;
 use rlfc_host_sim::progress::Progress;
 use rlfc_host_sim::train::{self, RunConfig, Start, eval_seeds, evaluate, load_agent};
 
 /// A small, fast TD3 configuration (RLtools' benchmark shape, narrower nets).
 fn tiny(algorithm: Algorithm, episodes: usize) -> RunConfig {
-    let mut c = RunConfig::preset(EnvKind::Pendulum, algorithm, Preset::Rltools);
+    let mut c = RunConfig::preset(PlantKind::Pendulum, algorithm, Preset::Rltools);
     c.agent.actor_hidden = vec![16, 16];
     c.agent.critic_hidden = vec![16, 16];
     c.agent.mini_batch_size = 32;
@@ -169,7 +169,7 @@ fn a_resume_cleans_up_after_a_killed_write_and_says_when_there_is_nothing_to_res
     assert!(err.contains("start it over with --out"), "{err}");
     // The default cadence loses at most about a minute of a killed run.
     assert!(
-        RunConfig::preset(EnvKind::Biped, Algorithm::Td3, Preset::MatlabBiped)
+        RunConfig::preset(PlantKind::Biped, Algorithm::Td3, Preset::MatlabBiped)
             .train
             .resume_every_secs
             <= 60.0
@@ -209,7 +209,7 @@ fn checkpoints_are_kept_at_the_requested_episodes_and_load_back() {
 #[test]
 fn td3_learns_pendulum_on_a_small_budget() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut config = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    let mut config = RunConfig::preset(PlantKind::Pendulum, Algorithm::Td3, Preset::Rltools);
     config.train.max_episodes = 40;
     config.train.seed = 1;
     let dir = tmp.path().join("run");
@@ -233,7 +233,7 @@ fn td3_with_bf16_products_learns_pendulum_and_repeats_itself() {
     use rlfc_host_sim::nn::amx;
     use rlfc_host_sim::nn::gemm::Precision;
     let tmp = tempfile::tempdir().unwrap();
-    let mut config = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    let mut config = RunConfig::preset(PlantKind::Pendulum, Algorithm::Td3, Preset::Rltools);
     config.agent.precision = Precision::Bf16;
     config.train.max_episodes = 40;
     config.train.seed = 1;
@@ -301,14 +301,14 @@ fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     run(&tiny(Algorithm::Td3, 2), &dir, Start::Fresh);
-    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfp")).unwrap();
+    let policy = rlfc_host_sim::deploy::load(&dir.join("policy.rlfp")).unwrap();
     assert_eq!((policy.observations(), policy.actions()), (3, 1));
     let (_, mut agent) = load_agent(&dir.join("agent.bin")).unwrap();
     let obs: Vec<f32> = (0..300)
         .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
         .collect();
     let parity =
-        rlfc_host_sim::policy::compare_forward(&policy, &obs, |o, a| agent.act(o, a)).unwrap();
+        rlfc_host_sim::deploy::compare_forward(&policy, &obs, |o, a| agent.act(o, a)).unwrap();
     assert_eq!(parity.samples, 100);
     assert!(parity.max_abs < 1e-5, "{parity:?}");
 }
@@ -316,7 +316,7 @@ fn the_run_writes_a_policy_file_that_acts_like_the_actor() {
 #[test]
 fn the_loop_trains_the_biped_with_the_matlab_preset() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut config = RunConfig::preset(EnvKind::Biped, Algorithm::Td3, Preset::MatlabBiped);
+    let mut config = RunConfig::preset(PlantKind::Biped, Algorithm::Td3, Preset::MatlabBiped);
     config.agent.actor_hidden = vec![16, 16];
     config.agent.critic_hidden = vec![16, 16];
     config.agent.mini_batch_size = 16;
@@ -324,7 +324,7 @@ fn the_loop_trains_the_biped_with_the_matlab_preset() {
     config.train.max_steps_per_episode = 40;
     config.train.checkpoints = vec![1];
     let dir = tmp.path().join("run");
-    let mut env = rlfc_host_sim::env::make(EnvKind::Biped).unwrap();
+    let mut env = rlfc_host_sim::plant::make(PlantKind::Biped).unwrap();
     let summary = train::run(
         &config,
         env.as_mut(),
@@ -339,7 +339,7 @@ fn the_loop_trains_the_biped_with_the_matlab_preset() {
     let stats: Vec<train::EpisodeStats> =
         serde_json::from_slice(&read(&dir.join("checkpoints/episode-1/stats.json"))).unwrap();
     assert!(stats[0].episode_steps <= 40 && stats[0].episode_q0.is_finite());
-    let policy = rlfc_host_sim::policy::load(&dir.join("policy.rlfp")).unwrap();
+    let policy = rlfc_host_sim::deploy::load(&dir.join("policy.rlfp")).unwrap();
     let spec = env.spec();
     assert_eq!(
         (policy.observations(), policy.actions()),

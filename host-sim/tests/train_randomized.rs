@@ -4,12 +4,12 @@
 use std::path::Path;
 
 use rlfc_host_sim::agent::{Algorithm, Preset};
-use rlfc_host_sim::env::{EnvKind, Randomization, make};
+use rlfc_host_sim::plant::{PlantKind, Randomization, make};
 use rlfc_host_sim::progress::Progress;
 use rlfc_host_sim::train::{self, RunConfig, Start};
 
 fn tiny(randomize: &str, episodes: usize) -> RunConfig {
-    let mut c = RunConfig::preset(EnvKind::Biped, Algorithm::Td3, Preset::Rltools);
+    let mut c = RunConfig::preset(PlantKind::Biped, Algorithm::Td3, Preset::Rltools);
     c.agent.actor_hidden = vec![16, 16];
     c.agent.critic_hidden = vec![16, 16];
     c.agent.mini_batch_size = 16;
@@ -22,7 +22,7 @@ fn tiny(randomize: &str, episodes: usize) -> RunConfig {
 }
 
 fn run(config: &RunConfig, dir: &Path, start: Start) -> anyhow::Result<train::TrainSummary> {
-    let mut env = make(EnvKind::Biped)?;
+    let mut env = make(PlantKind::Biped)?;
     Ok(train::run(
         config,
         env.as_mut(),
@@ -107,7 +107,7 @@ fn a_killed_randomized_run_resumes_onto_the_same_curve() {
 #[test]
 fn a_randomization_is_refused_before_any_work_when_it_cannot_apply() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut pendulum = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    let mut pendulum = RunConfig::preset(PlantKind::Pendulum, Algorithm::Td3, Preset::Rltools);
     pendulum.randomize = "mass=0.7:1.3".parse().unwrap();
     let err = pendulum.validate().unwrap_err().to_string();
     assert!(
@@ -115,7 +115,7 @@ fn a_randomization_is_refused_before_any_work_when_it_cannot_apply() {
         "{err}"
     );
     let dir = tmp.path().join("p");
-    let mut env = make(EnvKind::Pendulum).unwrap();
+    let mut env = make(PlantKind::Pendulum).unwrap();
     assert!(
         train::run(
             &pendulum,

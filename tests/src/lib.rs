@@ -4,7 +4,7 @@
 use rlfc_core::policy::{Activation, NumberFormat};
 pub use rlfc_firmware_sim::plants::{Cart, NoisePlant};
 use rlfc_firmware_sim::{QemuOptions, qemu_test_gate};
-use rlfc_host_sim::policy::{ActorDesc, DenseLayer, QuantizeOptions, encode_f32, quantize};
+use rlfc_host_sim::deploy::{ActorDesc, DenseLayer, QuantizeOptions, encode_f32, quantize};
 
 /// The cart's scripted PD law `u = -2 x - 1.2 x'` written as a policy file exactly: a 2-2-1
 /// actor with an identity hidden layer and an identity output (the control loop saturates

@@ -1,7 +1,7 @@
-//! The biped on the host side of the link, a policy file on the device (issue #7, "Done
-//! when"). No trained walking policy exists yet (issue #6): the policy is the biped's scripted
-//! standing PD law written as a policy file (`rlfc_host_sim::hil::standing_pd_actor`, f32)
-//! and quantized from it (int16, calibrated on its own rollouts).
+//! The biped on the host side of the link, a policy file on the device. So that the test needs
+//! no training run, the policy is the biped's scripted standing PD law written as a policy file
+//! (`rlfc_host_sim::deploy::hil::standing_pd_actor`, f32) and quantized from it (int16,
+//! calibrated on its own rollouts).
 
 use rlfc_core::policy::NumberFormat;
 use rlfc_e2e::qemu_or_skip;
@@ -9,9 +9,10 @@ use rlfc_firmware_sim::{
     BoardConfig, FirmwareKind, HilOptions, HilReport, Plant, PolicyController, QemuDevice,
     QemuOptions, SimDevice, build_firmware, elf_memory, run_control, run_direct,
 };
-use rlfc_host_sim::env::biped::{Biped, BipedOptions, N_JOINTS};
-use rlfc_host_sim::hil::{EnvPlant, standing_pd_actor};
-use rlfc_host_sim::policy::{QuantizeOptions, encode_f32, quantize};
+use rlfc_host_sim::deploy::hil::standing_pd_actor;
+use rlfc_host_sim::deploy::{QuantizeOptions, encode_f32, quantize};
+use rlfc_host_sim::plant::EnvPlant;
+use rlfc_host_sim::plant::biped::{Biped, BipedOptions, N_JOINTS};
 
 const OBS: usize = 25;
 type Pd = PolicyController<OBS, N_JOINTS>;

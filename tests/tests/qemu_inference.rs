@@ -10,7 +10,7 @@ use rlfc_firmware_sim::{
     FirmwareKind, INFERENCE_SAMPLES, QemuOptions, build_firmware, inference_observations,
     run_dsp_check, run_inference,
 };
-use rlfc_host_sim::policy::{
+use rlfc_host_sim::deploy::{
     InitStyle, LoadedPolicy, QuantizeOptions, quantize, random_actor, random_observations,
 };
 

@@ -1,12 +1,12 @@
-//! Fuzz target: the MDP spec parser (`rlfc_host_sim::mdp::spec::parse_spec`) on arbitrary text
+//! Fuzz target: the MDP spec parser (`rlfc_host_sim::tabular::spec::parse_spec`) on arbitrary text
 //! must return (never panic, abort on an allocation or hang), and a spec it accepts must go
 //! through value and policy iteration (a few sweeps) without panicking.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 use rlfc_core::tabular::DpOptions;
-use rlfc_host_sim::mdp::spec::{SpecFormat, parse_spec};
-use rlfc_host_sim::mdp::{DpMethod, solve};
+use rlfc_host_sim::tabular::spec::{SpecFormat, parse_spec};
+use rlfc_host_sim::tabular::{DpMethod, solve};
 
 fuzz_target!(|input: &[u8]| {
     // First byte: the format (even: TOML, odd: JSON); the rest is the file.

@@ -304,7 +304,7 @@ impl Td3Options {
             OptionError::new(
                 "precision",
                 format!("{:?}", self.precision).to_lowercase(),
-                reason,
+                reason.to_string(),
             )
         })?;
         Ok(())

@@ -205,14 +205,9 @@ impl Td3 {
     }
 
     /// Runs the twin critics on `threads` threads (1 or 2). The numbers do not change.
-    pub fn set_threads(&mut self, threads: usize) -> Result<(), String> {
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), rayon::ThreadPoolBuildError> {
         self.pool = if threads > 1 && self.state.critics.len() > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(2)
-                    .build()
-                    .map_err(|e| format!("starting 2 threads: {e}"))?,
-            )
+            Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
         } else {
             None
         };

@@ -21,11 +21,11 @@ use serde::Serialize;
 
 use crate::agent::{Algorithm, Preset, Td3, Td3Options};
 use crate::bounds::{self, OptionError};
-use crate::env::pendulum::Pendulum;
-use crate::env::{Env, EnvKind};
 use crate::nn::amx;
 use crate::nn::gemm::{Op, Precision, matmul};
 use crate::noise::Noise;
+use crate::plant::pendulum::Pendulum;
+use crate::plant::{Env, PlantKind};
 use crate::progress::Progress;
 use crate::replay::ReplayBuffer;
 use crate::train::{self, RunConfig, RunRng, Start, eval_seeds, evaluate, load_agent};
@@ -210,7 +210,7 @@ pub fn gemm_peak(n: usize, seconds: f64, precision: Precision) -> f64 {
 /// Training wall time (the loop, without the final files), the whole call's wall time and the
 /// final greedy return (10 evaluation seeds) of one RLtools benchmark run.
 fn rltools_run(seed: u64, threads: usize) -> anyhow::Result<(f64, f64, f64)> {
-    let mut config = RunConfig::preset(EnvKind::Pendulum, Algorithm::Td3, Preset::Rltools);
+    let mut config = RunConfig::preset(PlantKind::Pendulum, Algorithm::Td3, Preset::Rltools);
     config.train.seed = seed;
     config.train.resume_every_secs = 0.0;
     let dir = tempfile::tempdir().context("creating a temporary run directory")?;
@@ -296,7 +296,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         crate::io::check_writable(path)?;
     }
     for precision in &args.precision {
-        precision.check_available().map_err(anyhow::Error::msg)?;
+        precision.check_available()?;
     }
     if cfg!(debug_assertions) {
         eprintln!("warning: a debug build; measure with `cargo run --release -- bench`");

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::env::biped::{Biped, PlantFlags};
-use crate::env::{Env, EnvKind, make};
+use crate::plant::biped::PlantFlags;
+use crate::plant::make_with;
 use crate::train::{eval_seeds, evaluate, load_agent};
 
 /// Arguments of `rlfc eval`.
@@ -38,15 +38,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     };
     let options = args.plant.options()?;
     let (file, mut agent) = load_agent(&path)?;
-    let mut env: Box<dyn Env> = match file.config.env {
-        EnvKind::Biped => Box::new(Biped::new(options)?),
-        _ if args.plant.is_default() => make(file.config.env)?,
-        kind => anyhow::bail!(
-            "the plant flags (--friction, --push, ...) are the biped's; {} is a {} run",
-            path.display(),
-            kind.name()
-        ),
-    };
+    let mut env = make_with(file.config.env, &options)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let spec = env.spec();
     if spec.obs_dim() != file.obs_dim || spec.act_dim() != file.act_dim {
         anyhow::bail!(
@@ -66,7 +59,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         args.max_steps,
     )?;
     // Distance only for plants that travel (the biped); the pendulum's is always 0.
-    let travels = file.config.env == EnvKind::Biped;
+    let travels = file.config.env.travels();
     for (i, ((r, s), d)) in result
         .returns
         .iter()

@@ -1,26 +1,11 @@
-//! `rlfc homework`: the whole homework end to end with one report: the finite-MDP part (Tasks
-//! 1-12, checked against dynamic programming), DDPG vs TD3 on the biped (Task 13), export of the
-//! best policies, and the deployment check (the exported TD3 policy, f32 and fixed point, in the
-//! simulated MCU loop against the same plant).
-//!
-//! The defaults finish in minutes (a short Task 13: 1 seed, 1200 episodes, checkpoints at
-//! 600/800/1000/1200, by when TD3 walks); `--full` runs the complete budgets (3 seeds, 6000
-//! episodes, checkpoints at
-//! 3000/4000/5000/6000, 20 evaluation episodes).
+//! `rlfc homework`: Tasks 1-13 end to end with one report ([`crate::homework`]).
 
-use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
-use indicatif::MultiProgress;
 
-use crate::agent::Algorithm;
-use crate::cli::hil::{HilArgs, PlantKind, PolicyFigures, deploy};
-use crate::mdp::homework::{HomeworkOptions, run_homework_to_dir};
-use crate::nn::gemm::Precision;
-use crate::task13::{self, BipedPreset, Task13Config};
+use crate::homework::HomeworkRequest;
+use crate::study::BipedPreset;
 
 /// Arguments of `rlfc homework`.
 #[derive(Debug, Args)]
@@ -50,217 +35,27 @@ pub struct HomeworkArgs {
 
 /// Runs `rlfc homework`.
 pub fn run(args: HomeworkArgs) -> anyhow::Result<()> {
-    let t0 = Instant::now();
-    let out = &args.out;
-    // Task 13's study is checked before Part 1 starts: a bad --episodes or --seeds fails now.
-    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 1200 });
-    let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
-    crate::bounds::capped(
-        "--seeds",
-        usize::try_from(seeds).unwrap_or(usize::MAX),
-        1,
-        task13::MAX_SEEDS,
-        "each seed trains one run per algorithm",
-    )?;
-    let config = Task13Config {
+    let outcome = crate::homework::run(&HomeworkRequest {
+        full: args.full,
+        episodes: args.episodes,
+        seeds: args.seeds,
         preset: args.preset,
-        episodes,
-        checkpoints: Task13Config::scaled_checkpoints(episodes),
-        seeds: (1..=seeds).collect(),
-        algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
-        eval_episodes: if args.full { 20 } else { 10 },
-        jobs: std::thread::available_parallelism().map_or(1, usize::from),
-        out: out.join("task13"),
+        qemu: args.qemu,
+        out: args.out,
+        quiet: args.quiet,
         command: super::task13::command_line(),
-        precision: Precision::F32,
-        resume_every_episodes: 0,
-        randomize: crate::env::Randomization::default(),
-        robustness: true,
-    };
-    config.validate()?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut md = String::new();
-    let _ = writeln!(md, "# The homework with rlfc\n");
-    let _ = writeln!(md, "Produced by `{}`.\n", super::task13::command_line());
-
-    // Part 1: Tasks 1-12.
-    eprintln!("== Tasks 1-12: the finite MDP, Q-learning, dynamic programming");
-    let mdp_dir = out.join("mdp");
-    let mdp = run_homework_to_dir(&HomeworkOptions::default(), &mdp_dir)?;
-    let _ = writeln!(md, "## Tasks 1-12: the finite MDP and Q-learning\n");
-    let _ = writeln!(
-        md,
-        "Trained {} episodes with the {} rule (stopped by {}); final AverageReward {:.2} against \
-         the optimal expected return {:.2} (dynamic programming). The greedy policy is optimal in \
-         {} non-terminal states. Task 12's simulation from {} collected {:.1} (optimal from there: \
-         {:.1}). Details: [mdp/{section}](mdp/{section}).\n",
-        mdp.episodes,
-        mdp.rule,
-        mdp.stop_reason,
-        mdp.final_average_reward,
-        mdp.optimal_expected_return,
-        mdp.optimal_states,
-        mdp.sim_start_state,
-        mdp.sim_cumulative_reward,
-        mdp.sim_optimal_reward,
-        section = file_name(&mdp.markdown)
-    );
-    let _ = writeln!(
-        md,
-        "{}With the {} rule beside it (same seed and exploration), the greedy policy is optimal in \
-         {} of {} states and Task 12's simulation collects {:.1}{}.\n",
-        if mdp.diverged {
-            "The table diverged: MATLAB's sgdm optimizer with these options overshoots (mdp/report.md \
-             says why). "
-        } else {
-            ""
-        },
-        mdp.alternative_rule,
-        mdp.alternative_optimal_states,
-        mdp.non_terminal_states,
-        mdp.alternative_sim_cumulative_reward,
-        if mdp.alternative_diverged {
-            " (diverged)"
-        } else {
-            ""
-        }
-    );
-    let _ = writeln!(
-        md,
-        "![MDP learning curve](mdp/{})\n",
-        file_name(&mdp.learning_curve)
-    );
-
-    // Part 2: Task 13.
-    eprintln!("== Task 13: DDPG vs TD3 on the biped");
-    let outcome = task13::run(&config, &MultiProgress::new(), args.quiet)?;
-    let _ = writeln!(md, "## Task 13: DDPG vs TD3 on the walking biped\n");
-    let _ = writeln!(
-        md,
-        "Preset `{}`, {} seed(s) x {episodes} episodes per agent, checkpoints at {:?}. Full report: \
-         [task13/report.md](task13/report.md).\n",
-        config.preset.name(),
-        seeds,
-        config.checkpoint_list()
-    );
-    let _ = writeln!(md, "What the numbers show:\n");
-    for line in &outcome.observations {
-        let _ = writeln!(md, "- {line}");
+    })?;
+    for d in &outcome.deployments {
+        let f = &d.figures;
+        outln!(
+            "deployed {} on {}: return {:.1} ({:.3} of the host's), details {}",
+            d.policy.file_name().unwrap_or_default().to_string_lossy(),
+            f.device,
+            f.mean_return,
+            f.return_ratio,
+            d.json.display()
+        );
     }
-    let _ = writeln!(md);
-    let _ = writeln!(md, "![learning curves](task13/learning_curves.png)\n");
-    let report = std::fs::read_to_string(config.out.join("report.md")).unwrap_or_default();
-    if let Some(section) = report
-        .split("## Robustness of the exported policies")
-        .nth(1)
-    {
-        let body = section.split("\n## ").next().unwrap_or("");
-        // The figure's path is relative to the Task 13 report.
-        let body = body.replace("](robustness/", "](task13/robustness/");
-        let _ = writeln!(md, "### Robustness of the exported policies{body}");
-    }
-
-    // Part 3: deployment check of the exported TD3 policy.
-    let _ = writeln!(
-        md,
-        "## Deployment: the exported policy in the simulated MCU loop\n"
-    );
-    let td3 = outcome.exports.iter().find(|x| x.run.starts_with("td3"));
-    match td3 {
-        None => {
-            let _ = writeln!(md, "No TD3 policy was exported.\n");
-        }
-        Some(x) => {
-            let _ = writeln!(
-                md,
-                "The best TD3 checkpoint ({} after {} episodes) was exported as `{}` and `{}`; each \
-                 ran 3 episodes on the host-native board (12-bit ADC, 4096-count encoders, 10-bit \
-                 PWM, no compute delay){} against the biped, beside the same policy run directly \
-                 on the host.\n",
-                x.run,
-                x.episode,
-                file_name(&x.f32_file),
-                x.fixed_file
-                    .as_deref()
-                    .map_or_else(|| "(no fixed-point file)".into(), file_name),
-                if args.qemu {
-                    " and on the Cortex-M4F under QEMU"
-                } else {
-                    ""
-                }
-            );
-            let _ = writeln!(
-                md,
-                "| policy file | device | return on the device | return on the host | ratio | distance, m |\n|---|---|---|---|---|---|"
-            );
-            let dep = out.join("deploy");
-            for file in std::iter::once(&x.f32_file).chain(x.fixed_file.as_ref()) {
-                let file = &config.out.join(file);
-                let mut devices = vec![false];
-                if args.qemu {
-                    devices.push(true);
-                }
-                for qemu in devices {
-                    let json = dep.join(format!(
-                        "{}-{}.json",
-                        file_name(file).trim_end_matches(".rlfp"),
-                        if qemu { "qemu" } else { "native" }
-                    ));
-                    let figures = deployment_check(file, qemu, &json)?;
-                    outln!(
-                        "deployed {} on {}: return {:.1} ({:.3} of the host's), details {}",
-                        file_name(file),
-                        figures.device,
-                        figures.mean_return,
-                        figures.return_ratio,
-                        json.display()
-                    );
-                    let _ = writeln!(
-                        md,
-                        "| `{}` | {} | {:.1} | {:.1} | {:.3} | {:.2} |",
-                        file_name(file),
-                        figures.device,
-                        figures.mean_return,
-                        figures.host_mean_return,
-                        figures.return_ratio,
-                        figures.mean_distance
-                    );
-                }
-            }
-            let _ = writeln!(md);
-        }
-    }
-    let _ = writeln!(md, "Total wall time: {:.0} s.", t0.elapsed().as_secs_f64());
-    let path = out.join("report.md");
-    crate::io::write_atomic(&path, md.as_bytes())?;
-    outln!("report: {}", path.display());
+    outln!("report: {}", outcome.report.display());
     Ok(())
-}
-
-/// Runs what `rlfc hil --policy FILE --plant biped --episodes 3 [--qemu] --json JSON` runs,
-/// writes its JSON, and returns its figures.
-fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<PolicyFigures> {
-    let args = HilArgs {
-        policy: Some(policy.to_path_buf()),
-        write_standing_pd: None,
-        mdp: false,
-        qemu,
-        faults: "none".parse().map_err(|e| anyhow::anyhow!("{e}"))?,
-        plant: PlantKind::Biped,
-        board: crate::cli::hil::BoardKind::Default,
-        episodes: Some(3),
-        steps: None,
-        seed: 0,
-        icount_shift: 3,
-        json: Some(json.to_path_buf()),
-        biped: Default::default(),
-    };
-    let deployment = deploy(&args, policy)?;
-    deployment.write_json(json)?;
-    Ok(deployment.figures)
-}
-
-fn file_name(p: &Path) -> String {
-    p.file_name()
-        .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
 }

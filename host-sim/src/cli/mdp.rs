@@ -15,14 +15,14 @@ use rlfc_core::tabular::{
 };
 use serde::Serialize;
 
-use crate::mdp::agent_file::AgentFile;
-use crate::mdp::homework::{HomeworkOptions, render_text, run_homework, write_outputs};
-use crate::mdp::spec::{LoadedMdp, describe, load_spec};
-use crate::mdp::{
+use crate::progress::Progress;
+use crate::tabular::agent_file::AgentFile;
+use crate::tabular::homework::{HomeworkOptions, render_text, run_homework, write_outputs};
+use crate::tabular::spec::{LoadedMdp, describe, load_spec};
+use crate::tabular::{
     DpMethod, TableKind, compare, episodes_csv, optimal_expected_return, simulate, solve,
     stop_name, train_agent,
 };
-use crate::progress::Progress;
 
 /// Arguments of `rlfc mdp`.
 #[derive(Debug, Args)]
@@ -374,7 +374,7 @@ fn start_state(loaded: &LoadedMdp, flag: Option<&str>) -> anyhow::Result<Option<
 #[derive(Serialize)]
 struct TrainOutput<'a> {
     spec: String,
-    agent: crate::mdp::agent_file::SavedOptions,
+    agent: crate::tabular::agent_file::SavedOptions,
     max_episodes: u32,
     max_steps_per_episode: u32,
     averaging_window: usize,
@@ -387,7 +387,7 @@ struct TrainOutput<'a> {
     final_average_reward: f32,
     final_epsilon: f32,
     optimal_expected_return: Option<f32>,
-    comparison: &'a [crate::mdp::StateComparison],
+    comparison: &'a [crate::tabular::StateComparison],
     q: Vec<Vec<f32>>,
     saved: Option<String>,
 }
@@ -459,7 +459,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     }
     outln!(
         "trained {} on {}: {} episodes, {} steps, stopped by {}; final AverageReward {:.3} (optimal expected return {}), epsilon {:.4}",
-        crate::mdp::method_name(agent.method),
+        crate::tabular::method_name(agent.method),
         out.spec,
         out.episodes,
         out.total_agent_steps,
@@ -476,7 +476,7 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_comparison(comparison: &[crate::mdp::StateComparison]) {
+fn print_comparison(comparison: &[crate::tabular::StateComparison]) {
     if comparison.is_empty() {
         return;
     }

@@ -8,11 +8,11 @@ use clap::{Args, Subcommand};
 use rlfc_core::policy::{NumberFormat, Policy, crc32};
 use rlfc_firmware_sim::PolicyBytes;
 
-use crate::io::{write_atomic, write_json_atomic};
-use crate::policy::{
-    ActorDesc, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, load, measure_error, quantize,
-    random_actor, random_observations,
+use crate::deploy::{
+    ActorDesc, InitStyle, LoadedPolicy, QuantizeOptions, encode_f32, load, measure_error,
+    quantize_and_measure, random_actor, random_observations,
 };
+use crate::io::{write_atomic, write_json_atomic};
 
 /// Arguments of `rlfc policy`.
 #[derive(Debug, Args)]
@@ -85,7 +85,7 @@ pub struct QuantizeArgs {
     /// plant: --calib-rows of them from episode seeds 1000 on for calibration, and 10,000
     /// held-out ones from seeds 2000 on for validation (unless --validate is given).
     #[arg(long, value_name = "PLANT", conflicts_with = "random")]
-    pub calib_env: Option<crate::env::EnvKind>,
+    pub calib_env: Option<crate::plant::PlantKind>,
     /// With --calib-env: calibration observations to record.
     #[arg(long, default_value_t = 4000, value_name = "N")]
     pub calib_rows: usize,
@@ -444,7 +444,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     let reference = LoadedPolicy::from_bytes(bytes.clone())?;
     let record = |first_seed: u64, rows: usize| -> anyhow::Result<Vec<f32>> {
         let kind = args.calib_env.context("no plant")?;
-        let mut env = crate::env::make(kind)?;
+        let mut env = crate::plant::make(kind)?;
         let spec = env.spec().clone();
         if spec.obs_dim() != n_obs || spec.act_dim() != desc.actions() {
             bail!(
@@ -470,7 +470,8 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         (None, None, Some(_)) => Some(record(2000, 10_000)?),
         (None, None, None) => None,
     };
-    let q = quantize(&desc, &calib, &options)?;
+    let (q, validation_error) =
+        quantize_and_measure(&desc, &reference, &calib, validation.as_deref(), &options)?;
     outln!(
         "format {}, headroom {}, rounding {}",
         options.format,
@@ -499,7 +500,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
             l.output_max
         );
     }
-    let print = |what: &str, e: &crate::policy::ErrorStats| {
+    let print = |what: &str, e: &crate::deploy::ErrorStats| {
         outln!(
             "{what}: {} observations, action error max {:.3e} mean {:.3e} ({:.3} % of the action range)",
             e.samples,
@@ -509,23 +510,17 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
         );
     };
     print("calibration", &q.calibration_error);
-    let validation_error = match validation {
-        Some(obs) => {
-            let candidate = LoadedPolicy::from_bytes(q.bytes.clone())?;
-            let e = measure_error(&reference, &candidate, &obs)?;
-            print("validation", &e);
-            if e.max_fraction_of_range > 0.01 {
-                let hint = match options.format {
-                    NumberFormat::Int32 { weight_bits } if weight_bits < 16 => "more --weight-bits",
-                    NumberFormat::Int32 { .. } => "more calibration observations",
-                    _ => "--format int32 (int32 activations)",
-                };
-                outln!("note: above 1 % of the action range; try {hint}");
-            }
-            Some(e)
+    if let Some(e) = &validation_error {
+        print("validation", e);
+        if e.max_fraction_of_range > 0.01 {
+            let hint = match options.format {
+                NumberFormat::Int32 { weight_bits } if weight_bits < 16 => "more --weight-bits",
+                NumberFormat::Int32 { .. } => "more calibration observations",
+                _ => "--format int32 (int32 activations)",
+            };
+            outln!("note: above 1 % of the action range; try {hint}");
         }
-        None => None,
-    };
+    }
     write_atomic(&args.out, &q.bytes)?;
     outln!(
         "wrote {} ({} bytes; f32 file {} bytes)",

@@ -6,10 +6,10 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 
-use crate::env::Env;
-use crate::env::biped::{Biped, Controller, PlantFlags, controller, draw};
+use crate::deploy::{LoadedPolicy, PolicyBuildError};
 use crate::io::write_json_atomic;
-use crate::policy::{LoadedPolicy, PolicyBuildError};
+use crate::plant::Env;
+use crate::plant::biped::{Biped, Controller, PlantFlags, controller, draw};
 
 /// Arguments of `rlfc render`.
 #[derive(Debug, Args)]
@@ -48,7 +48,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
             )
         })?,
         (None, Some(path)) => {
-            let policy = crate::policy::load(path)
+            let policy = crate::deploy::load(path)
                 .with_context(|| format!("loading the policy {}", path.display()))?;
             Box::new(PolicyController::new(policy, biped.spec(), path)?)
         }
@@ -106,7 +106,7 @@ impl PolicyController {
     /// action (e.g. a policy trained without the foot contact flags).
     pub fn new(
         policy: LoadedPolicy,
-        spec: &crate::env::EnvSpec,
+        spec: &crate::plant::EnvSpec,
         path: &std::path::Path,
     ) -> anyhow::Result<Self> {
         if policy.observations() != spec.obs_dim() || policy.actions() != spec.act_dim() {
@@ -156,8 +156,8 @@ impl Controller for PolicyController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::biped::BipedOptions;
-    use crate::policy::{InitStyle, encode_f32, random_actor};
+    use crate::deploy::{InitStyle, encode_f32, random_actor};
+    use crate::plant::biped::BipedOptions;
 
     fn write_actor(dir: &std::path::Path, sizes: &[usize]) -> std::path::PathBuf {
         let bytes = encode_f32(&random_actor(sizes, InitStyle::Trained, 5)).expect("encodes");
@@ -175,7 +175,7 @@ mod tests {
         };
         let mut biped = Biped::new(options).expect("build");
         let path = write_actor(dir.path(), &[25, 16, 6]);
-        let policy = crate::policy::load(&path).expect("loads");
+        let policy = crate::deploy::load(&path).expect("loads");
         let mut ctrl = PolicyController::new(policy, biped.spec(), &path).expect("sizes match");
         let rollout = draw::record(&mut biped, &mut ctrl, 0).expect("runs");
         assert!(ctrl.failure().is_none());
@@ -188,7 +188,7 @@ mod tests {
         assert!(moved);
 
         let small = write_actor(dir.path(), &[23, 16, 6]);
-        let policy = crate::policy::load(&small).expect("loads");
+        let policy = crate::deploy::load(&small).expect("loads");
         let err = PolicyController::new(policy, biped.spec(), &small)
             .err()
             .expect("23 observations refused for a 25-observation plant");

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
-use crate::env::Axis;
-use crate::env::biped::PlantFlags;
+use crate::plant::Axis;
+use crate::plant::biped::PlantFlags;
 use crate::progress::Progress;
 use crate::robustness::plan::{self, DEFAULT_PAIRS};
 use crate::robustness::{self, Board, PairSweep, Plan, PolicyEntry, Study, Sweep};

@@ -11,10 +11,10 @@ use anyhow::Context;
 
 use crate::agent::Algorithm;
 use crate::bounds::OptionError;
-use crate::env::Randomization;
 use crate::nn::gemm::Precision;
-use crate::task13::plan::{self, Plan, Rate};
-use crate::task13::{self, BipedPreset, Task13Config};
+use crate::plant::Randomization;
+use crate::study::plan::{self, Plan, Rate};
+use crate::study::{self, BipedPreset, Task13Config};
 use crate::train::Start;
 
 /// Arguments of `rlfc task13`.
@@ -101,7 +101,7 @@ impl Task13Args {
                 "seeds",
                 count,
                 1,
-                crate::task13::MAX_SEEDS,
+                crate::study::MAX_SEEDS,
                 "each seed trains one run per algorithm",
             )?;
             (1..=self.seeds).collect()
@@ -163,9 +163,9 @@ pub fn run(args: Task13Args) -> anyhow::Result<()> {
         return run_one(&config, label, args.quiet);
     }
     let outcome = if args.merge {
-        task13::merge(&config, &MultiProgress::new(), args.quiet)?
+        study::merge(&config, &MultiProgress::new(), args.quiet)?
     } else {
-        task13::run(&config, &MultiProgress::new(), args.quiet)?
+        study::run(&config, &MultiProgress::new(), args.quiet)?
     };
     outln!(
         "report: {} ({:.0} s)",
@@ -201,7 +201,7 @@ fn plan(args: &Task13Args, config: &Task13Config, script: &std::path::Path) -> a
                 eprintln!(
                     "measuring {} training steps of {} ...",
                     plan::MEASURE_STEPS,
-                    task13::algo_title(algorithm)
+                    study::algo_title(algorithm)
                 );
                 let seconds_per_step =
                     plan::measure_seconds_per_step(config, algorithm, plan::MEASURE_STEPS)?;
@@ -236,7 +236,7 @@ fn plan(args: &Task13Args, config: &Task13Config, script: &std::path::Path) -> a
 
 /// `--run RUN`: one run of the study.
 fn run_one(config: &Task13Config, label: &str, quiet: bool) -> anyhow::Result<()> {
-    let outcome = task13::run_one(config, label, &MultiProgress::new(), quiet)?;
+    let outcome = study::run_one(config, label, &MultiProgress::new(), quiet)?;
     let r = &outcome.record;
     let how = match outcome.start {
         Some(Start::Fresh) => "trained from the start",

@@ -6,10 +6,10 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 
 use crate::agent::{ActorObjective, Algorithm, CriticLoss, CriticTopology, Preset};
-use crate::env::{EnvKind, Randomization, make};
 use crate::nn::Init;
 use crate::nn::gemm::Precision;
 use crate::noise::NoiseOptions;
+use crate::plant::{PlantKind, Randomization, make};
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, Start, StopCriterion};
 
@@ -30,7 +30,7 @@ pub enum NoiseKind {
 pub struct TrainArgs {
     /// The plant.
     #[arg(long, value_enum, default_value = "pendulum")]
-    pub env: EnvKind,
+    pub env: PlantKind,
     /// The algorithm.
     #[arg(long = "algo", value_enum, default_value = "td3")]
     pub algorithm: Algorithm,

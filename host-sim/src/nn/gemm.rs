@@ -24,18 +24,21 @@ pub enum Precision {
 
 impl Precision {
     /// Whether this machine can compute in this precision; the error says what bf16 needs.
-    pub fn check_available(self) -> Result<(), String> {
+    pub fn check_available(self) -> Result<(), Unavailable> {
         if self == Precision::Bf16 && !super::amx::available() {
-            return Err(
-                "precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16 (Intel Xeon \
-                        Sapphire Rapids or later) and a Linux that grants the tile registers; \
-                        this machine has not: use precision f32"
-                    .into(),
-            );
+            return Err(Unavailable);
         }
         Ok(())
     }
 }
+
+/// This machine cannot compute in bf16 ([`Precision::check_available`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "precision bf16 needs a CPU with AMX-BF16 and AVX512-BF16 (Intel Xeon Sapphire Rapids or \
+     later) and a Linux that grants the tile registers; this machine has not: use precision f32"
+)]
+pub struct Unavailable;
 
 /// Smallest `m`, `k` and `n` a product needs to go to the tile unit under [`Precision::Bf16`]:
 /// narrower ones (a layer with the observation or action as input, the critic's one output)

@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use super::Board;
-use crate::env::biped::BipedOptions;
-use crate::task13::eval::EpisodeEval;
+use crate::plant::biped::BipedOptions;
+use crate::study::eval::EpisodeEval;
 
 /// Where the episodes of one policy on one plant from `seeds` are kept under `out`.
 pub fn path(
@@ -37,7 +37,8 @@ pub fn read(path: &Path, episodes: usize) -> Option<Vec<EpisodeEval>> {
 
 /// Keeps `episodes` at `path` (atomically).
 pub fn write(path: &Path, episodes: &[EpisodeEval]) -> anyhow::Result<()> {
-    crate::io::write_json_atomic(path, episodes)
+    crate::io::write_json_atomic(path, episodes)?;
+    Ok(())
 }
 
 /// 64-bit FNV-1a (Fowler, Noll, Vo): a stable hash across runs and platforms.

@@ -8,11 +8,11 @@ use rlfc_firmware_sim::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::env::biped::{Biped, BipedOptions};
-use crate::env::{Axis, Env, EnvError, EnvSpec, Step};
-use crate::hil::EnvPlant;
-use crate::policy::LoadedPolicy;
-use crate::task13::eval::EpisodeEval;
+use crate::deploy::LoadedPolicy;
+use crate::plant::EnvPlant;
+use crate::plant::biped::{Biped, BipedOptions};
+use crate::plant::{Axis, Env, EnvError, EnvSpec, Step};
+use crate::study::eval::EpisodeEval;
 
 /// Where the policy runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

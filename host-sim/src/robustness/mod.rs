@@ -1,7 +1,7 @@
 //! Robustness of a policy file: how far from the nominal plant it keeps walking.
 //!
 //! A study runs one or more policy files (f32 or fixed point, on the host or on the simulated
-//! MCU board) on variations of the biped ([`crate::env::variation`]): each axis swept alone,
+//! MCU board) on variations of the biped ([`crate::plant::variation`]): each axis swept alone,
 //! chosen pairs on a grid, optionally a full grid over several axes. Every point runs the same
 //! episodes: one per seed of [`Study::starts`], seeds whose initial states all differ
 //! (MATLAB's reset returns the rest pose for half the seeds; see
@@ -29,10 +29,10 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::env::biped::{Biped, BipedOptions, InitialState};
-use crate::policy::LoadedPolicy;
+use crate::deploy::LoadedPolicy;
+use crate::plant::biped::{Biped, BipedOptions, InitialState};
 use crate::progress::Progress;
-use crate::task13::eval::EpisodeEval;
+use crate::study::eval::EpisodeEval;
 use crate::train;
 
 pub use episodes::{Board, Runner};
@@ -202,7 +202,7 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
         .policies
         .iter()
         .map(|p| {
-            crate::policy::load(&p.path).with_context(|| format!("loading {}", p.path.display()))
+            crate::deploy::load(&p.path).with_context(|| format!("loading {}", p.path.display()))
         })
         .collect::<anyhow::Result<Vec<LoadedPolicy>>>()?;
     // Every runner is built once up front, so that a policy that does not fit the plant is
@@ -216,7 +216,7 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
     // once: the same plant and seeds give the same episodes, bit for bit.
     let plants: Vec<BipedOptions> = points
         .iter()
-        .map(|p| crate::env::variation::apply(&study.base, &p.variation))
+        .map(|p| crate::plant::variation::apply(&study.base, &p.variation))
         .collect();
     let first: Vec<usize> = (0..points.len())
         .map(|i| plants.iter().position(|o| *o == plants[i]).unwrap_or(i))

@@ -3,9 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::biped::BipedOptions;
-use crate::env::variation::{MAX_POINTS, parse_range};
-use crate::env::{Axis, AxisRange, VariationError};
+use crate::plant::biped::BipedOptions;
+use crate::plant::variation::{MAX_POINTS, parse_range};
+use crate::plant::{Axis, AxisRange, VariationError};
 
 /// One axis swept over evenly spaced points.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

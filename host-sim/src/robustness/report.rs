@@ -8,9 +8,9 @@ use serde::Serialize;
 use super::plan::Group;
 use super::stats::{self, Margin, Rate, Side, WALK_RATE_FLOOR};
 use super::{Outcome, PointResult};
-use crate::env::Axis;
+use crate::plant::Axis;
 use crate::plot::{Figure, HeatMap, HeatMaps, Legend, Panel, Series};
-use crate::task13::eval::WALK_DISTANCE_M;
+use crate::study::eval::WALK_DISTANCE_M;
 
 /// The margins of one swept axis, policy by policy.
 #[derive(Clone, Debug, Serialize)]
@@ -266,7 +266,8 @@ pub fn write(outcome: &Outcome) -> anyhow::Result<()> {
     crate::io::write_json_atomic(&out.join("robustness.json"), &json(outcome, &analysis))?;
     let figures = figures(outcome)?;
     let md = markdown(outcome, &analysis, &figures);
-    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())
+    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    Ok(())
 }
 
 fn points_csv(outcome: &Outcome) -> String {

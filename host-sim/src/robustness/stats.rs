@@ -1,7 +1,7 @@
 //! Walk rates with confidence intervals, and margins read from a sweep.
 //!
 //! A point's walk rate is `k` walks out of `n` episodes, with the Wilson score interval at 95 %
-//! ([`crate::task13::eval::wilson_95`]; Wilson 1927; Brown, Cai and DasGupta 2001 recommend it
+//! ([`crate::study::eval::wilson_95`]; Wilson 1927; Brown, Cai and DasGupta 2001 recommend it
 //! over the normal approximation for small `n` and rates near 0 or 1). A margin on one side of the nominal value is the largest
 //! deviation up to which every swept point, from the nominal outwards, walks in at least
 //! [`WALK_RATE_FLOOR`] of its episodes; its interval applies the same rule to the interval's
@@ -30,7 +30,7 @@ pub struct Rate {
 impl Rate {
     /// The rate of `k` out of `n`, `k <= n`.
     pub fn new(k: usize, n: usize) -> Self {
-        let (lo, hi) = crate::task13::eval::wilson_95(k, n);
+        let (lo, hi) = crate::study::eval::wilson_95(k, n);
         Self {
             k,
             n,

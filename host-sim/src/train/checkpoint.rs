@@ -8,16 +8,15 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use super::{EpisodeStats, LoopState, RunConfig, RunFiles, RunRng, TrainSummary};
+use super::{EpisodeStats, LoopState, RunConfig, RunFiles, RunRng, TrainError, TrainSummary};
 use crate::agent::{Td3, Td3State};
-use crate::io::{write_atomic, write_json_atomic};
-use crate::nn::{Activation, Mlp};
+use crate::deploy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
+use crate::io::{FileError, write_atomic, write_json_atomic};
+use crate::nn::Mlp;
 use crate::noise::Noise;
 use crate::plot::{Figure, Panel, Series};
-use crate::policy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
 use crate::replay::ReplayBuffer;
 
 use super::formats::{self, AGENT_MAGIC, Format, Kind, RESUME_MAGIC};
@@ -79,22 +78,6 @@ pub struct AgentFile {
     pub agent: Td3State,
 }
 
-/// One actor layer as a policy file describes it: per sample `y = f(W x + b)`, `W` row-major
-/// `[outputs][inputs]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ActorLayer {
-    /// Input features.
-    pub inputs: usize,
-    /// Output features.
-    pub outputs: usize,
-    /// Row-major `[outputs][inputs]`.
-    pub weights: Vec<f32>,
-    /// `[outputs]`.
-    pub bias: Vec<f32>,
-    /// Activation after the layer.
-    pub activation: Activation,
-}
-
 /// The actor in plain layers (`actor.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ActorFile {
@@ -103,7 +86,7 @@ pub struct ActorFile {
     /// Action elements (in `[-1, 1]`).
     pub act_dim: usize,
     /// The layers, input to output.
-    pub layers: Vec<ActorLayer>,
+    pub layers: Vec<DenseLayer>,
 }
 
 impl ActorFile {
@@ -113,12 +96,12 @@ impl ActorFile {
             .layers
             .iter()
             .enumerate()
-            .map(|(l, d)| ActorLayer {
+            .map(|(l, d)| DenseLayer {
                 inputs: d.inputs,
                 outputs: d.outputs,
                 weights: actor.layer_out_in(l),
                 bias: actor.params[actor.layer_ranges(l).1].to_vec(),
-                activation: d.activation,
+                activation: d.activation.device(),
             })
             .collect();
         Self {
@@ -131,25 +114,12 @@ impl ActorFile {
 
 impl ActorFile {
     /// The policy builder's description of this actor (issue #3's host builder, in
-    /// [`crate::policy`]): the same row-major `[outputs][inputs]` layers, identity
+    /// [`crate::deploy`]): the same row-major `[outputs][inputs]` layers, identity
     /// normalization and scaling (actions stay in `[-1, 1]`; the plant scales them).
     pub fn to_policy_desc(&self, metadata: ActorMetadata) -> ActorDesc {
-        let layers = self
-            .layers
-            .iter()
-            .map(|l| {
-                DenseLayer::new(
-                    l.inputs,
-                    l.outputs,
-                    l.weights.clone(),
-                    l.bias.clone(),
-                    l.activation.device(),
-                )
-            })
-            .collect();
         ActorDesc {
             metadata,
-            ..ActorDesc::new(layers)
+            ..ActorDesc::new(self.layers.clone())
         }
     }
 }
@@ -160,8 +130,8 @@ pub fn policy_file(
     config: &RunConfig,
     actor: &Mlp,
     episodes: usize,
-    spec: Option<&crate::env::EnvSpec>,
-) -> Result<Vec<u8>, crate::policy::PolicyBuildError> {
+    spec: Option<&crate::plant::EnvSpec>,
+) -> Result<Vec<u8>, crate::deploy::PolicyBuildError> {
     let metadata = ActorMetadata {
         name: format!("{} {}", config.env.name(), config.preset.name()),
         algorithm: match config.algorithm {
@@ -181,10 +151,10 @@ pub fn policy_file(
 fn write_policy(
     dir: &Path,
     state: &LoopState,
-    spec: Option<&crate::env::EnvSpec>,
-) -> anyhow::Result<()> {
+    spec: Option<&crate::plant::EnvSpec>,
+) -> Result<(), TrainError> {
     match policy_file(&state.config, &state.agent.actor, state.stats.len(), spec) {
-        Ok(bytes) => write_atomic(&dir.join("policy.rlfp"), &bytes),
+        Ok(bytes) => Ok(write_atomic(&dir.join("policy.rlfp"), &bytes)?),
         Err(e) => {
             eprintln!("warning: no policy.rlfp in {}: {e}", dir.display());
             Ok(())
@@ -192,9 +162,9 @@ fn write_policy(
     }
 }
 
-fn encode<T: Serialize + ?Sized>(magic: &[u8; 8], value: &T) -> anyhow::Result<Vec<u8>> {
+fn encode<T: Serialize + ?Sized>(magic: &[u8; 8], value: &T) -> Result<Vec<u8>, TrainError> {
     let mut bytes = magic.to_vec();
-    bytes.extend(postcard::to_allocvec(value).context("encoding")?);
+    bytes.extend(postcard::to_allocvec(value).map_err(TrainError::Encode)?);
     Ok(bytes)
 }
 
@@ -243,7 +213,7 @@ pub(super) fn write_resume(
     state: &LoopState,
     replay: &ReplayBuffer,
     with_replay: bool,
-) -> anyhow::Result<()> {
+) -> Result<(), TrainError> {
     let view = LoopStateRef {
         config: &state.config,
         agent: &state.agent,
@@ -253,7 +223,8 @@ pub(super) fn write_resume(
         total_steps: state.total_steps,
         replay: with_replay.then_some(replay),
     };
-    write_atomic(path, &encode(RESUME_MAGIC, &view)?)
+    write_atomic(path, &encode(RESUME_MAGIC, &view)?)?;
+    Ok(())
 }
 
 fn agent_file(state: &LoopState) -> AgentFile {
@@ -269,8 +240,8 @@ fn agent_file(state: &LoopState) -> AgentFile {
 pub(super) fn write_checkpoint(
     dir: &Path,
     state: &LoopState,
-    spec: &crate::env::EnvSpec,
-) -> anyhow::Result<()> {
+    spec: &crate::plant::EnvSpec,
+) -> Result<(), TrainError> {
     write_atomic(
         &dir.join("agent.bin"),
         &encode(AGENT_MAGIC, &agent_file(state))?,
@@ -289,8 +260,8 @@ pub(super) fn write_final(
     files: &RunFiles,
     state: &LoopState,
     summary: &TrainSummary,
-    spec: &crate::env::EnvSpec,
-) -> anyhow::Result<()> {
+    spec: &crate::plant::EnvSpec,
+) -> Result<(), TrainError> {
     write_atomic(&files.agent(), &encode(AGENT_MAGIC, &agent_file(state))?)?;
     write_policy(&files.dir, state, Some(spec))?;
     write_json_atomic(
@@ -412,19 +383,25 @@ pub(super) struct EpisodeLog {
 }
 
 impl EpisodeLog {
-    pub(super) fn open(path: &Path, stats: &[EpisodeStats]) -> anyhow::Result<Self> {
+    pub(super) fn open(path: &Path, stats: &[EpisodeStats]) -> Result<Self, FileError> {
         write_atomic(path, csv(stats).as_bytes())?;
         let file = OpenOptions::new()
             .append(true)
             .open(path)
-            .with_context(|| format!("opening {}", path.display()))?;
+            .map_err(|error| FileError::Io {
+                what: format!("opening {}", path.display()),
+                error,
+            })?;
         Ok(Self { file })
     }
 
-    pub(super) fn append(&mut self, s: &EpisodeStats) -> anyhow::Result<()> {
+    pub(super) fn append(&mut self, s: &EpisodeStats) -> Result<(), FileError> {
         self.file
             .write_all(csv_line(s).as_bytes())
-            .context("appending to episodes.csv")
+            .map_err(|error| FileError::Io {
+                what: "appending to episodes.csv".into(),
+                error,
+            })
     }
 }
 

@@ -16,10 +16,10 @@ use super::{EpisodeStats, LoopState, RunConfig, RunRng};
 use crate::agent::{
     ActorObjective, Algorithm, CriticLoss, CriticTopology, Preset, Td3Options, Td3State,
 };
-use crate::env::{EnvKind, Randomization};
 use crate::nn::gemm::Precision;
 use crate::nn::{AdamOptions, Init};
 use crate::noise::{Noise, NoiseOptions};
+use crate::plant::{PlantKind, Randomization};
 use crate::replay::ReplayBuffer;
 
 /// The current format's magic of a resume state.
@@ -107,7 +107,7 @@ impl<C: Into<RunConfig>> LoopStateOf<C> {
 /// stored it: without the randomization.
 #[derive(Deserialize)]
 pub(super) struct RunConfigV2<A> {
-    env: EnvKind,
+    env: PlantKind,
     algorithm: Algorithm,
     preset: Preset,
     agent: A,

@@ -23,15 +23,15 @@ use rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 pub use checkpoint::{
-    ActorFile, ActorLayer, AgentFile, CheckpointError, learning_curve, load_agent, load_resume,
-    policy_file, read_episode_log,
+    ActorFile, AgentFile, CheckpointError, learning_curve, load_agent, load_resume, policy_file,
+    read_episode_log,
 };
 pub use options::{RunConfig, StopCriterion, TrainOptions};
 
 use crate::agent::Td3;
 use crate::bounds::{self, OptionError};
-use crate::env::{Env, EnvError};
 use crate::noise::Noise;
+use crate::plant::{Env, EnvError};
 use crate::progress::Progress;
 use crate::replay::ReplayBuffer;
 
@@ -117,14 +117,40 @@ pub enum TrainError {
     #[error("invalid option: {0}")]
     Options(OptionError),
     /// The second thread could not be started.
-    #[error("{0}")]
-    Threads(String),
+    #[error("starting 2 threads: {0}")]
+    Threads(#[from] rayon::ThreadPoolBuildError),
     /// The plant refused a call.
     #[error("plant error: {0}")]
     Env(#[from] EnvError),
-    /// Reading or writing run files failed.
-    #[error("{0}")]
-    Io(String),
+    /// A run file could not be written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
+    /// The learning curve could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// A run file's body does not encode.
+    #[error("encoding: {0}")]
+    Encode(postcard::Error),
+    /// A fresh run was asked for in a directory that holds one.
+    #[error(
+        "{} already holds a run: use --resume to continue it or choose another --out",
+        .0.display()
+    )]
+    Occupied(PathBuf),
+    /// A resume was asked for in a directory that has no resume state yet.
+    #[error(
+        "{} holds no resume state yet: a run saves its first one {every_secs} s in (after the \
+         episode that passes resume_every_secs), so this run stopped before; start it over \
+         with --out {} after removing that directory",
+        .dir.display(),
+        .dir.display()
+    )]
+    NoResumeState {
+        /// The run directory.
+        dir: PathBuf,
+        /// The run's resume cadence, seconds.
+        every_secs: f64,
+    },
     /// A resume or checkpoint file is unusable.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
@@ -345,10 +371,6 @@ fn window_mean(values: impl DoubleEndedIterator<Item = f64>, window: usize) -> f
     sum / n.max(1) as f64
 }
 
-fn io_err(e: anyhow::Error) -> TrainError {
-    TrainError::Io(format!("{e:#}"))
-}
-
 /// The files of a run directory.
 #[derive(Clone, Debug)]
 pub struct RunFiles {
@@ -416,18 +438,17 @@ pub fn run<E: Env + ?Sized>(
         dirs.extend(entries.filter_map(Result::ok).map(|e| e.path()));
     }
     for dir in &dirs {
-        crate::io::remove_stale_temps(dir)
-            .map_err(|e| TrainError::Io(format!("cleaning {}: {e}", dir.display())))?;
+        crate::io::remove_stale_temps(dir).map_err(|error| crate::io::FileError::Io {
+            what: format!("cleaning {}", dir.display()),
+            error,
+        })?;
     }
 
     // Fresh state, or the saved one.
     let mut state = match start {
         Start::Fresh => {
             if files.resume_state().exists() || files.summary().exists() {
-                return Err(TrainError::Io(format!(
-                    "{} already holds a run: use --resume to continue it or choose another --out",
-                    out_dir.display()
-                )));
+                return Err(TrainError::Occupied(out_dir.to_path_buf()));
             }
             let mut rng = RunRng::seed_from_u64(opts.seed);
             let agent = Td3::new(config.agent.clone(), obs_dim, act_dim, &mut rng);
@@ -447,14 +468,10 @@ pub fn run<E: Env + ?Sized>(
         }
         Start::Resume => {
             if !files.resume_state().exists() {
-                return Err(TrainError::Io(format!(
-                    "{} holds no resume state yet: a run saves its first one {} s in (after the \
-                     episode that passes resume_every_secs), so this run stopped before; start it \
-                     over with --out {} after removing that directory",
-                    out_dir.display(),
-                    opts.resume_every_secs,
-                    out_dir.display()
-                )));
+                return Err(TrainError::NoResumeState {
+                    dir: out_dir.to_path_buf(),
+                    every_secs: opts.resume_every_secs,
+                });
             }
             let saved = load_resume(&files.resume_state())?;
             if !saved.config.same_run_as(config) {
@@ -468,15 +485,14 @@ pub fn run<E: Env + ?Sized>(
             }
         }
     };
-    crate::io::write_json_atomic(&files.options(), config).map_err(io_err)?;
+    crate::io::write_json_atomic(&files.options(), config)?;
 
     let mut agent = Td3::from_state(config.agent.clone(), obs_dim, act_dim, state.agent.clone());
-    agent.set_threads(threads).map_err(TrainError::Threads)?;
+    agent.set_threads(threads)?;
     let mut replay = state.replay.take().unwrap_or_else(|| {
         ReplayBuffer::new(config.agent.experience_buffer_length, obs_dim, act_dim)
     });
-    let mut log =
-        checkpoint::EpisodeLog::open(&files.episodes_csv(), &state.stats).map_err(io_err)?;
+    let mut log = checkpoint::EpisodeLog::open(&files.episodes_csv(), &state.stats)?;
 
     let limit = if opts.max_steps_per_episode == 0 {
         spec.max_steps
@@ -580,7 +596,7 @@ pub fn run<E: Env + ?Sized>(
             eval_return,
             distance,
         };
-        log.append(&stats).map_err(io_err)?;
+        log.append(&stats)?;
         state.stats.push(stats.clone());
         let rate =
             (state.total_steps - steps_at_start) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
@@ -607,8 +623,7 @@ pub fn run<E: Env + ?Sized>(
         // Checkpoints at the requested episode counts.
         if opts.checkpoints.contains(&episode) {
             state.agent = agent.state().clone();
-            checkpoint::write_checkpoint(&files.checkpoint(episode), &state, &spec)
-                .map_err(io_err)?;
+            checkpoint::write_checkpoint(&files.checkpoint(episode), &state, &spec)?;
         }
         // Resume state: by episode count, by time, and at the end.
         let last = stop || episode == opts.max_episodes;
@@ -622,8 +637,7 @@ pub fn run<E: Env + ?Sized>(
                 &state,
                 &replay,
                 opts.resume_with_replay,
-            )
-            .map_err(io_err)?;
+            )?;
             last_resume = Instant::now();
         }
         if stop {
@@ -651,6 +665,6 @@ pub fn run<E: Env + ?Sized>(
         wall_seconds: wall,
         steps_per_second: (state.total_steps - steps_at_start) as f64 / wall.max(1e-9),
     };
-    checkpoint::write_final(&files, &state, &summary, &spec).map_err(io_err)?;
+    checkpoint::write_final(&files, &state, &summary, &spec)?;
     Ok(summary)
 }

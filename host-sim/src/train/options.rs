@@ -4,8 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, Preset, Td3Options};
 use crate::bounds::{self, OptionError};
-use crate::env::biped::BipedOptions;
-use crate::env::{EnvKind, Randomization};
+use crate::plant::biped::BipedOptions;
+use crate::plant::{PlantKind, Randomization};
 
 /// When training stops early (MATLAB `StopTrainingCriteria`), checked after every episode as
 /// `value >= StopTrainingValue`. Training always stops at `max_episodes`.
@@ -173,7 +173,7 @@ impl TrainOptions {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunConfig {
     /// The plant.
-    pub env: EnvKind,
+    pub env: PlantKind,
     /// The algorithm.
     pub algorithm: Algorithm,
     /// The preset the options started from (overrides applied after).
@@ -191,7 +191,7 @@ pub struct RunConfig {
 
 impl RunConfig {
     /// The preset's options for `algorithm` on `env`, before overrides.
-    pub fn preset(env: EnvKind, algorithm: Algorithm, preset: Preset) -> Self {
+    pub fn preset(env: PlantKind, algorithm: Algorithm, preset: Preset) -> Self {
         Self {
             env,
             algorithm,
@@ -209,7 +209,7 @@ impl RunConfig {
         if self.randomize.is_empty() {
             return Ok(());
         }
-        if self.env != EnvKind::Biped {
+        if self.env != PlantKind::Biped {
             return Err(OptionError::new(
                 "randomize",
                 &self.randomize,

@@ -148,7 +148,7 @@ fn figures(
         Panel {
             title: format!(
                 "AverageReward (window {}), mean +- std over {seeds} seeds, preset {}",
-                250.min(cfg.episodes),
+                super::averaging_window(cfg.episodes),
                 cfg.preset.name()
             ),
             x_label: "episode".into(),
@@ -235,7 +235,8 @@ fn figures(
             ..Panel::default()
         },
     ]);
-    evals.save(&cfg.out.join("checkpoints.png"))
+    evals.save(&cfg.out.join("checkpoints.png"))?;
+    Ok(())
 }
 
 const UNBOUNDED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -299,7 +300,8 @@ fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<
             );
         }
     }
-    crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())
+    crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())?;
+    Ok(())
 }
 
 /// How many distinct initial states the evaluation episodes started from.
@@ -349,25 +351,23 @@ fn fmt_pm(values: &[f64], digits: usize) -> String {
 }
 
 /// The robustness section: the exported f32 policies' margins side by side, from the study in
-/// `robustness/`.
-fn robustness_section(r: &crate::robustness::Outcome) -> String {
+/// `robustness/`. `heading` is its Markdown heading marker (`##` in the study's report, `###`
+/// in the homework's) and `dir` the study's folder as the report that embeds it links to it.
+pub fn robustness_section(r: &crate::robustness::Outcome, heading: &str, dir: &str) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "## Robustness of the exported policies\n");
+    let _ = writeln!(md, "{heading} Robustness of the exported policies\n");
     let _ = writeln!(
         md,
         "Each exported f32 policy on variations of the biped, one axis at a time ({} episodes \
          per point from {} distinct initial states; `rlfc robustness`, full report in \
-         [robustness/report.md](robustness/report.md)).\n",
+         [robustness/report.md]({dir}report.md)).\n",
         r.study.episodes, r.starts.distinct
     );
     md.push_str(&crate::robustness::report::margins_markdown(
         r,
         &r.analysis(),
     ));
-    let _ = writeln!(
-        md,
-        "\n![walk rate against each axis](robustness/margins.png)\n"
-    );
+    let _ = writeln!(md, "\n![walk rate against each axis]({dir}margins.png)\n");
     md
 }
 
@@ -565,7 +565,7 @@ fn markdown(
         );
     }
     if let Some(r) = &outcome.robustness {
-        md.push_str(&robustness_section(r));
+        md.push_str(&robustness_section(r, "##", "robustness/"));
     }
     let _ = writeln!(
         md,
@@ -654,7 +654,7 @@ fn observations(
 
     // Which learned faster: the first episode at which the seed-mean AverageReward covers half
     // the way from where both started (after one full averaging window) to the best peak.
-    let window = 250.min(outcome.config.episodes).max(1);
+    let window = super::averaging_window(outcome.config.episodes);
     let start_at = |c: &Curve| c.points.get(window - 1).map_or(f64::NAN, |p| p.1);
     let base = start_at(&a.average_reward).min(start_at(&b.average_reward));
     let peak = a.average_reward.max().max(b.average_reward.max());

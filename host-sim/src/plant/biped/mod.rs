@@ -15,7 +15,7 @@
 //! - Disturbances ([`BipedOptions`]): a push (a horizontal impulse on the torso at a given or a
 //!   seeded random time), sensor noise and bias, an actuator delay, besides the physical
 //!   parameters; [`Env::vary`] rebuilds the plant with a variation of them
-//!   ([`crate::env::variation`]). The defaults have none.
+//!   ([`crate::plant::variation`]). The defaults have none.
 //!
 //! docs/biped.md has the parameter table next to MATLAB's and the reasons for the physics
 //! settings.
@@ -28,7 +28,7 @@ use rand_pcg::Pcg64Mcg;
 use rapier2d::prelude::*;
 use serde::Serialize;
 
-use crate::env::{Axis, Env, EnvError, EnvSpec, Step, check_step_args};
+use crate::plant::{Axis, Env, EnvError, EnvSpec, Step, check_step_args};
 
 pub mod controller;
 pub mod draw;
@@ -1025,7 +1025,7 @@ impl Env for Biped {
         for &(axis, value) in variation {
             axis.check(value, &self.base)?;
         }
-        let options = crate::env::variation::apply(&self.base, variation);
+        let options = crate::plant::variation::apply(&self.base, variation);
         let base = self.base;
         *self = Biped::new(options)?;
         self.base = base;

@@ -4,7 +4,7 @@
 //!
 //! The axes are the biped's (the one plant that has them); a variation is a list of
 //! `(axis, value)` pairs applied on top of the options a plant was built with
-//! ([`crate::env::Env::vary`]), in [`Axis::ALL`] order.
+//! ([`crate::plant::Env::vary`]), in [`Axis::ALL`] order.
 
 use std::fmt;
 use std::str::FromStr;

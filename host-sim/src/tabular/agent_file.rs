@@ -18,13 +18,14 @@ use std::path::Path;
 use rlfc_core::tabular::{AgentOptions, Method, QTable, UpdateRule};
 use serde::{Deserialize, Serialize};
 
+use rlfc_core::policy::crc32;
+
 use super::{HOST_MAX_ACTIONS, HOST_MAX_STATES, HostMdp};
 
 /// The first four bytes of an agent file.
 pub const AGENT_FILE_MAGIC: [u8; 4] = *b"RLFQ";
 /// The format version written and accepted.
 pub const AGENT_FILE_VERSION: u16 = 1;
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Why an agent file was refused.
 #[derive(Debug, thiserror::Error)]
@@ -154,7 +155,7 @@ impl AgentFile {
         out.extend_from_slice(&AGENT_FILE_VERSION.to_le_bytes());
         out.extend_from_slice(&len.to_le_bytes());
         out.extend_from_slice(&payload);
-        out.extend_from_slice(&CRC.checksum(&payload).to_le_bytes());
+        out.extend_from_slice(&crc32(&payload).to_le_bytes());
         Ok(out)
     }
 
@@ -182,7 +183,7 @@ impl AgentFile {
             .and_then(|b| b.try_into().ok())
             .map(u32::from_le_bytes)
             .ok_or(AgentFileError::Truncated)?;
-        if CRC.checksum(payload) != crc {
+        if crc32(payload) != crc {
             return Err(AgentFileError::Crc);
         }
         let file: AgentFile =
@@ -263,7 +264,8 @@ impl AgentFile {
 
     /// Writes the file atomically.
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
-        crate::io::write_atomic(path, &self.to_bytes()?)
+        crate::io::write_atomic(path, &self.to_bytes()?)?;
+        Ok(())
     }
 
     /// Reads and checks a file.

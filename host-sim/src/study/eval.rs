@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::agent::Td3;
-use crate::env::{Env, EnvError};
+use crate::plant::{Env, EnvError};
 use crate::train;
 
 /// Distance that counts as walking in the sense: at least 2 m in the 10 s episode.

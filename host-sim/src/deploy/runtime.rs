@@ -85,7 +85,7 @@ impl LoadedPolicy {
     /// recorded; row-major. Calibration and held-out sets for quantization.
     pub fn record_observations(
         &self,
-        env: &mut dyn crate::env::Env,
+        env: &mut dyn crate::plant::Env,
         first_seed: u64,
         rows: usize,
     ) -> anyhow::Result<Vec<f32>> {

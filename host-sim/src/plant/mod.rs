@@ -13,11 +13,13 @@
 use serde::Serialize;
 
 pub mod biped;
-mod make;
+pub mod bridge;
 pub mod pendulum;
+mod registry;
 pub mod variation;
 
-pub use make::{EnvKind, MakeError, make};
+pub use bridge::{BoardPlant, EnvPlant};
+pub use registry::{MakeError, PlantKind, make, make_hil, make_with};
 pub use variation::{Axis, AxisRange, Randomization, VariationError};
 
 /// What a plant observes and accepts, and its timing.
@@ -114,6 +116,9 @@ pub enum EnvError {
         /// Why it was refused.
         reason: String,
     },
+    /// A plant of rlfc-firmware-sim refused a call ([`BoardPlant`]).
+    #[error("{0}")]
+    Plant(String),
     /// The plant's resets offered fewer distinct initial states than evaluation asked for.
     #[error(
         "only {found} distinct initial states in {candidates} resets, {wanted} wanted: ask for fewer evaluation episodes"

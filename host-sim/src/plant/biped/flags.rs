@@ -7,7 +7,7 @@ use clap::Args;
 use super::BipedOptions;
 use super::options::MAX_FINAL_TIME;
 use crate::bounds::{self, OptionError};
-use crate::env::{Axis, EnvError};
+use crate::plant::{Axis, EnvError};
 
 /// Biped plant flags; each overrides one [`BipedOptions`] field (defaults: MATLAB's robot).
 #[derive(Clone, Debug, Default, PartialEq, Args)]
@@ -162,7 +162,7 @@ fn check(flag: &str, value: f32, [lo, hi]: [f32; 2], unit: &str) -> Result<(), O
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::env::biped::PushTime;
+    use crate::plant::biped::PushTime;
 
     #[test]
     fn flags_set_their_fields_and_bad_values_name_flag_value_and_range() {

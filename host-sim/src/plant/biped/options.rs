@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::model;
-use crate::env::EnvError;
+use crate::plant::EnvError;
 
 /// When a push ([`BipedOptions::push_impulse`]) comes in an episode.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -20,8 +20,8 @@ use rand_core::SeedableRng;
 
 use super::{RESUME_EVERY_SECS, Task13Config, algo_title, run_config, run_label};
 use crate::agent::{Algorithm, Td3};
-use crate::env::{EnvKind, make};
 use crate::noise::Noise;
+use crate::plant::{PlantKind, make};
 use crate::replay::ReplayBuffer;
 use crate::train::{RunRng, episode_seed};
 
@@ -99,7 +99,7 @@ impl Plan {
         if !(s.is_finite() && s > 0.0) {
             bail!("--seconds-per-step must be a positive number of seconds, got {s}");
         }
-        let env = make(EnvKind::Biped)?;
+        let env = make(PlantKind::Biped)?;
         Ok(Self {
             config: config.clone(),
             program: program.to_path_buf(),
@@ -259,7 +259,7 @@ impl Plan {
             Rate::Given { .. } => "given with --seconds-per-step".into(),
         };
         let agent = run_config(c.preset, runs[0].0, runs[0].1, c.episodes, &[], c.precision).agent;
-        let env = make(EnvKind::Biped)?;
+        let env = make(PlantKind::Biped)?;
         let row_bytes = 4 * (2 * env.spec().obs_dim() + env.spec().act_dim() + 2);
         let transitions = agent
             .experience_buffer_length
@@ -347,7 +347,8 @@ impl Plan {
     pub fn write(&self) -> anyhow::Result<()> {
         let logs = self.config.out.join("slurm");
         std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-        crate::io::write_atomic(&self.script, self.sbatch_script()?.as_bytes())
+        crate::io::write_atomic(&self.script, self.sbatch_script()?.as_bytes())?;
+        Ok(())
     }
 }
 
@@ -371,7 +372,7 @@ pub fn measure_seconds_per_step(
         config.precision,
     )
     .agent;
-    let mut env = make(EnvKind::Biped)?;
+    let mut env = make(PlantKind::Biped)?;
     let spec = env.spec().clone();
     let (obs_dim, act_dim) = (spec.obs_dim(), spec.act_dim());
     let mut rng = RunRng::seed_from_u64(seed);

@@ -36,10 +36,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Algorithm, CriticTopology, Preset, Td3Options};
 use crate::bounds::{self, OptionError};
-use crate::env::biped::BipedOptions;
-use crate::env::{EnvKind, Randomization, make};
 use crate::nn::gemm::Precision;
 use crate::noise::NoiseOptions;
+use crate::plant::biped::BipedOptions;
+use crate::plant::{PlantKind, Randomization, make};
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
 
@@ -75,6 +75,15 @@ pub const FAST_BUFFER: usize = 300_000;
 /// Uniform random warm-up steps of the `fast` preset.
 pub const FAST_WARMUP: usize = 5_000;
 
+/// AverageReward's window in a study: MATLAB's example's `ScoreAveragingWindowLength`
+/// (docs/references.md), or the whole run when it is shorter.
+pub const AVERAGING_WINDOW: usize = 250;
+
+/// [`AVERAGING_WINDOW`] for a run of `episodes`.
+pub fn averaging_window(episodes: usize) -> usize {
+    AVERAGING_WINDOW.min(episodes.max(1))
+}
+
 /// The resolved options of one Task 13 run.
 pub fn run_config(
     preset: BipedPreset,
@@ -86,7 +95,7 @@ pub fn run_config(
 ) -> RunConfig {
     let mut config = match preset {
         BipedPreset::MatlabBiped => {
-            RunConfig::preset(EnvKind::Biped, algorithm, Preset::MatlabBiped)
+            RunConfig::preset(PlantKind::Biped, algorithm, Preset::MatlabBiped)
         }
         BipedPreset::Fast => {
             let mut agent = Td3Options::preset(Preset::Sb3, algorithm);
@@ -97,7 +106,7 @@ pub fn run_config(
             agent.experience_buffer_length = FAST_BUFFER;
             agent.exploration = NoiseOptions::Gaussian { std: 0.1 };
             RunConfig {
-                env: EnvKind::Biped,
+                env: PlantKind::Biped,
                 algorithm,
                 preset: Preset::Sb3,
                 agent,
@@ -113,7 +122,7 @@ pub fn run_config(
     let t = &mut config.train;
     t.max_episodes = episodes;
     t.seed = seed;
-    t.score_averaging_window_length = 250.min(episodes.max(1));
+    t.score_averaging_window_length = averaging_window(episodes);
     t.eval_every_episodes = 0;
     t.checkpoints = checkpoints.to_vec();
     t.resume_every_secs = RESUME_EVERY_SECS;
@@ -234,7 +243,7 @@ impl Task13Config {
             OptionError::new(
                 "precision",
                 format!("{:?}", self.precision).to_lowercase(),
-                reason,
+                reason.to_string(),
             )
         })?;
         for &c in &self.checkpoints {
@@ -648,7 +657,7 @@ fn train_and_evaluate(
     let summary = match done {
         Some(summary) => summary,
         None => {
-            let mut env = make(EnvKind::Biped)?;
+            let mut env = make(PlantKind::Biped)?;
             let start = if files.resume_state().exists() {
                 Start::Resume
             } else {
@@ -677,7 +686,7 @@ fn train_and_evaluate(
 
     // Evaluate every checkpoint from the same distinct initial states (cached in
     // eval/episode-N.json; a cache made from other seeds is evaluated again).
-    let mut env = make(EnvKind::Biped)?;
+    let mut env = make(PlantKind::Biped)?;
     let seeds = train::distinct_eval_seeds(env.as_mut(), config.eval_episodes)?.seeds;
     let sample_time = f64::from(env.spec().sample_time);
     let mut evals = Vec::new();

@@ -35,7 +35,7 @@ impl InitialState {
         }
     }
 
-    /// The initial state [`Env::reset`](crate::env::Env::reset) of a biped with
+    /// The initial state [`Env::reset`](crate::plant::Env::reset) of a biped with
     /// `randomize_reset` draws from `seed`.
     pub fn of_seed(seed: u64) -> Self {
         Self::walker_reset(&mut Pcg64Mcg::seed_from_u64(seed))

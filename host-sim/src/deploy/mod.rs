@@ -13,6 +13,7 @@
 pub mod desc;
 pub mod error;
 pub mod gptq;
+pub mod hil;
 pub mod parity;
 pub mod quantize;
 pub mod random;
@@ -21,6 +22,9 @@ pub mod runtime;
 pub use desc::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
 pub use error::PolicyBuildError;
 pub use parity::{Parity, compare_forward, ulp_distance};
-pub use quantize::{ErrorStats, LayerScales, QuantizeOptions, Quantized, measure_error, quantize};
+pub use quantize::{
+    ErrorStats, LayerScales, QuantizeOptions, Quantized, measure_error, quantize,
+    quantize_and_measure,
+};
 pub use random::{InitStyle, random_actor, random_observations};
 pub use runtime::{LoadedPolicy, PolicyRunner, load};

@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use super::eval::{CheckpointEval, evaluate_episodes};
 use super::{RunRecord, Task13Config, algo_name};
-use crate::env::{EnvKind, make};
-use crate::policy::{self, ActorMetadata, QuantizeOptions, encode_f32};
+use crate::deploy::{self, ActorMetadata, QuantizeOptions, encode_f32};
+use crate::plant::{PlantKind, make};
 use crate::train::{self, ActorFile};
 
 /// The exported files' folder in the study's output directory.
@@ -79,7 +79,7 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
         let actor: ActorFile = serde_json::from_str(&text)
             .with_context(|| format!("decoding {}", actor_path.display()))?;
         let name = format!("biped {} {}", algo_name(algorithm), config.preset.name());
-        let mut env = make(EnvKind::Biped)?;
+        let mut env = make(PlantKind::Biped)?;
         let desc = actor.to_policy_desc(ActorMetadata {
             name,
             algorithm: algo_name(algorithm).to_string(),
@@ -123,21 +123,29 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
             fixed_mean_abs_error: f64::NAN,
             error_samples: 0,
         };
+        let reference = deploy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
+        let quantized = deploy::quantize_and_measure(
+            &desc,
+            &reference,
+            &obs,
+            Some(&held_out),
+            &QuantizeOptions::default(),
+        );
         // A quantizer refusal (e.g. a bias out of the format's range) costs the fixed-point file,
         // not the study.
-        match policy::quantize(&desc, &obs, &QuantizeOptions::default()) {
+        match quantized {
             Err(e) => x.fixed_failure = Some(e.to_string()),
-            Ok(quantized) => {
-                let reference = policy::LoadedPolicy::from_bytes(f32_bytes.clone())?;
-                let candidate = policy::LoadedPolicy::from_bytes(quantized.bytes.clone())?;
-                let error = policy::measure_error(&reference, &candidate, &held_out)?;
+            Ok((quantized, error)) => {
                 let fixed_file = Path::new(POLICIES).join(format!("{base}-fixed.rlfp"));
                 crate::io::write_atomic(&config.out.join(&fixed_file), &quantized.bytes)?;
                 x.fixed_file = Some(fixed_file);
                 x.fixed_bytes = quantized.bytes.len();
-                x.fixed_max_error_fraction = error.max_fraction_of_range;
-                x.fixed_mean_abs_error = error.mean_abs;
-                x.error_samples = error.samples;
+                // Always measured: the held-out observations were given.
+                if let Some(error) = error {
+                    x.fixed_max_error_fraction = error.max_fraction_of_range;
+                    x.fixed_mean_abs_error = error.mean_abs;
+                    x.error_samples = error.samples;
+                }
             }
         }
         out.push(x);

@@ -129,7 +129,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mdp::spec::{SpecFormat, parse_spec};
+    use crate::tabular::spec::{SpecFormat, parse_spec};
     use rlfc_core::tabular::{DpOptions, policy_iteration, value_iteration};
 
     #[test]

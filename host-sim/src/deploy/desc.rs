@@ -3,7 +3,7 @@
 //! A trainer with a layer list writes a file in a few lines:
 //!
 //! ```
-//! use rlfc_host_sim::policy::{ActorDesc, DenseLayer, LoadedPolicy, encode_f32};
+//! use rlfc_host_sim::deploy::{ActorDesc, DenseLayer, LoadedPolicy, encode_f32};
 //! use rlfc_core::policy::Activation;
 //!
 //! let desc = ActorDesc::new(vec![
@@ -23,8 +23,9 @@ use rlfc_firmware_sim::PolicyBytes;
 
 use super::PolicyBuildError;
 
-/// One dense layer `y = act(W x + b)` in plain f32.
-#[derive(Clone, Debug, PartialEq)]
+/// One dense layer `y = act(W x + b)` in plain f32: what the trainer exports (`actor.json`'s
+/// layers) and what a policy file is built from.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DenseLayer {
     /// Input count.
     pub inputs: usize,

@@ -442,7 +442,9 @@ pub fn render_text(r: &HomeworkReport) -> String {
     let zero_r = r.r_created.iter().flatten().flatten().all(|&v| v == 0.0);
     let _ = writeln!(
         o,
-        "MDP.T and MDP.R are 8x8x2 arrays; observation: every entry is 0 (T all zero: {zero_t}, R all zero: {zero_r}). createMDP only sizes the model; transitions and rewards must be filled in."
+        "MDP.T and MDP.R are {n}x{n}x{a} arrays; observation: every entry is 0 (T all zero: {zero_t}, R all zero: {zero_r}). createMDP only sizes the model; transitions and rewards must be filled in.",
+        n = r.states.len(),
+        a = r.actions.len()
     );
     matlab_pages(&mut o, "T", &r.t_created, &r.states, &r.actions);
     let _ = writeln!(o, "\n== Task 4: terminal states");
@@ -968,7 +970,7 @@ impl HomeworkSummary {
 /// a second in a release build.
 ///
 /// ```no_run
-/// use rlfc_host_sim::mdp::homework::{HomeworkOptions, run_homework_to_dir};
+/// use rlfc_host_sim::tabular::homework::{HomeworkOptions, run_homework_to_dir};
 /// let summary = run_homework_to_dir(&HomeworkOptions::default(), "out/mdp".as_ref())?;
 /// println!("Task 12 cumulative reward: {}", summary.sim_cumulative_reward);
 /// // include summary.markdown in the report

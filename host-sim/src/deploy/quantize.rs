@@ -653,6 +653,27 @@ fn check_rows(obs: &[f32], n_obs: usize) -> Result<(), PolicyBuildError> {
     Ok(())
 }
 
+/// The fixed-point file of `reference`'s actor `desc`, quantized on `calibration`, and its action
+/// error against `reference` on `held_out` (when given): the step `rlfc policy quantize` and the
+/// Task 13 export share.
+pub fn quantize_and_measure(
+    desc: &ActorDesc,
+    reference: &LoadedPolicy,
+    calibration: &[f32],
+    held_out: Option<&[f32]>,
+    options: &QuantizeOptions,
+) -> Result<(Quantized, Option<ErrorStats>), PolicyBuildError> {
+    let quantized = quantize(desc, calibration, options)?;
+    let error = match held_out {
+        Some(obs) => {
+            let candidate = LoadedPolicy::from_bytes(quantized.bytes.clone())?;
+            Some(measure_error(reference, &candidate, obs)?)
+        }
+        None => None,
+    };
+    Ok((quantized, error))
+}
+
 /// Action error of `candidate` against `reference` over `obs` (row-major).
 pub fn measure_error(
     reference: &LoadedPolicy,

@@ -14,8 +14,8 @@ use super::model::{
     FOOT_X, FOOT_Z, HIP_IN_TORSO, LEFT, RIGHT, SHIN_LENGTH, THIGH_LENGTH, TORSO_X, TORSO_Z,
 };
 use super::{BipedOptions, BipedState, BodyPose, Controller, JOINT_NAMES, Poses, StepReport};
-use crate::env::{Env, EnvError};
 use crate::io::write_atomic;
+use crate::plant::{Env, EnvError};
 use crate::plot::register_fonts;
 
 /// One recorded instant: after the reset (step 0) or after a control step.
@@ -190,7 +190,8 @@ impl Rollout {
             out.push_str(&row.join(","));
             out.push('\n');
         }
-        write_atomic(path, out.as_bytes())
+        write_atomic(path, out.as_bytes())?;
+        Ok(())
     }
 
     /// Writes an animated GIF, one frame per `every` control steps (at `every` x 25 ms per
