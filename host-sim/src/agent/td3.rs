@@ -71,12 +71,83 @@ struct Work {
     actor_grads: Vec<f32>,
     next_action: Vec<f32>,
     target_q: Vec<f32>,
-    d_action: Vec<f32>,
-    d_action_k: Vec<f32>,
-    dq: Vec<f32>,
+    action_grad: ActionGrad,
+    critics: Vec<CriticWork>,
+}
+
+/// Buffers of the actor's gradient through the critics ([`ActionGrad::through_min_critic`]).
+#[derive(Clone, Debug)]
+struct ActionGrad {
+    /// Per sample, the smallest Q over the critics used, and which critic gave it.
     q_min: Vec<f32>,
     which: Vec<usize>,
-    critics: Vec<CriticWork>,
+    /// The output gradient fed to one critic's backward pass.
+    dq: Vec<f32>,
+    /// `dL/da`, summed over the critics, and one critic's share.
+    d_action: Vec<f32>,
+    d_action_k: Vec<f32>,
+}
+
+impl ActionGrad {
+    fn new(batch: usize, act_dim: usize) -> Self {
+        Self {
+            q_min: vec![0.0; batch],
+            which: vec![0; batch],
+            dq: vec![0.0; batch],
+            d_action: vec![0.0; batch * act_dim],
+            d_action_k: vec![0.0; batch * act_dim],
+        }
+    }
+
+    /// The actor loss `-mean_i min_k Q_k(s_i, pi(s_i))` over the first `n_used` critics, and
+    /// its gradient with respect to the actions into `self.d_action`: each sample's gradient
+    /// goes through the critic that gave its minimum (ties: the first). The critics' own
+    /// parameter gradients are not computed (the actor step does not need them).
+    fn through_min_critic(
+        &mut self,
+        critics: &[CriticState],
+        work: &mut [CriticWork],
+        obs: &[f32],
+        a_pi: &[f32],
+        n_used: usize,
+    ) -> f32 {
+        let n = self.q_min.len();
+        for (k, (c, w)) in critics.iter().zip(work.iter_mut()).take(n_used).enumerate() {
+            let q = c.net.forward(obs, a_pi, n, &mut w.tape);
+            if k == 0 {
+                self.q_min.copy_from_slice(q);
+                self.which.fill(0);
+            } else {
+                let mins = self.q_min.iter_mut().zip(self.which.iter_mut());
+                for (&q, (min, which)) in q.iter().zip(mins) {
+                    if q < *min {
+                        *min = q;
+                        *which = k;
+                    }
+                }
+            }
+        }
+        let loss = -self.q_min.iter().sum::<f32>() / n as f32;
+        // dL/da = -(1/n) dQ_k/da through the critic k that gave the minimum.
+        self.d_action.fill(0.0);
+        for (k, (c, w)) in critics.iter().zip(work.iter_mut()).take(n_used).enumerate() {
+            let mut any = false;
+            for (d, &j) in self.dq.iter_mut().zip(self.which.iter()) {
+                *d = if j == k { -1.0 / n as f32 } else { 0.0 };
+                any |= j == k;
+            }
+            if !any {
+                continue;
+            }
+            c.net
+                .backward(&mut w.tape, &self.dq, None, Some(&mut self.d_action_k));
+            self.d_action
+                .iter_mut()
+                .zip(self.d_action_k.iter())
+                .for_each(|(d, g)| *d += g);
+        }
+        loss
+    }
 }
 
 /// A DDPG/TD3 agent.
@@ -183,11 +254,7 @@ impl Td3 {
             actor_grads: vec![0.0; state.actor.params.len()],
             next_action: vec![0.0; b * act_dim],
             target_q: vec![0.0; b],
-            d_action: vec![0.0; b * act_dim],
-            d_action_k: vec![0.0; b * act_dim],
-            dq: vec![0.0; b],
-            q_min: vec![0.0; b],
-            which: vec![0; b],
+            action_grad: ActionGrad::new(b, act_dim),
             critics: state
                 .critics
                 .iter()
@@ -264,11 +331,7 @@ impl Td3 {
             actor_grads,
             next_action,
             target_q,
-            d_action,
-            d_action_k,
-            dq,
-            q_min,
-            which,
+            action_grad,
             critics: work_critics,
             ..
         } = &mut self.work;
@@ -342,56 +405,12 @@ impl Td3 {
                 ActorObjective::FirstCritic => 1,
                 ActorObjective::MinCritic => st.critics.len(),
             };
-            // Each used critic's Q at (s, pi(s)); keep the per-sample minimum and its critic
-            // (ties: the first).
-            for (k, (c, w)) in st
-                .critics
-                .iter()
-                .zip(work_critics.iter_mut())
-                .take(n_used)
-                .enumerate()
-            {
-                let q = c.net.forward(&batch.obs, a_pi, n, &mut w.tape);
-                if k == 0 {
-                    q_min.copy_from_slice(q);
-                    which.fill(0);
-                } else {
-                    for i in 0..n {
-                        if q[i] < q_min[i] {
-                            q_min[i] = q[i];
-                            which[i] = k;
-                        }
-                    }
-                }
-            }
-            info.actor_loss = Some(-q_min.iter().sum::<f32>() / n as f32);
-            // dL/da = -(1/n) dQ_k/da through the critic that gave the minimum; the critics' own
-            // parameter gradients are not computed (the actor step does not need them).
-            d_action.fill(0.0);
-            for (k, (c, w)) in st
-                .critics
-                .iter()
-                .zip(work_critics.iter_mut())
-                .take(n_used)
-                .enumerate()
-            {
-                let mut any = false;
-                for (d, &j) in dq.iter_mut().zip(which.iter()) {
-                    *d = if j == k { -1.0 / n as f32 } else { 0.0 };
-                    any |= j == k;
-                }
-                if !any {
-                    continue;
-                }
-                c.net.backward(&mut w.tape, dq, None, Some(d_action_k));
-                d_action
-                    .iter_mut()
-                    .zip(d_action_k.iter())
-                    .for_each(|(d, g)| *d += g);
-            }
+            let loss =
+                action_grad.through_min_critic(&st.critics, work_critics, &batch.obs, a_pi, n_used);
+            info.actor_loss = Some(loss);
             // Backpropagate through the actor and take one Adam step.
             st.actor
-                .backward(actor_tape, d_action, Some(actor_grads), None);
+                .backward(actor_tape, &action_grad.d_action, Some(actor_grads), None);
             st.actor_adam
                 .step(&mut st.actor.params, actor_grads, &st.actor.tensors);
         }

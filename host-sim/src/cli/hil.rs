@@ -98,6 +98,9 @@ pub fn run(args: HilArgs) -> anyhow::Result<()> {
     let Some(path) = args.policy.clone() else {
         bail!("--policy FILE or --mdp is required");
     };
+    if args.plant != PlantKind::Biped && !args.biped.is_default() {
+        bail!("the plant flags (--friction, --push, ...) are the biped's: add --plant biped");
+    }
     let options = DeployOptions {
         plant: args.plant,
         biped: args.biped.options()?,

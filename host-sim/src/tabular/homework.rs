@@ -420,6 +420,14 @@ fn matlab_pages(
 /// The report as text, each section labelled with its Task.
 pub fn render_text(r: &HomeworkReport) -> String {
     let mut o = String::new();
+    text_model(&mut o, r);
+    text_training(&mut o, r);
+    text_checks(&mut o, r);
+    o
+}
+
+/// Tasks 1-8 as text: the parameters, the MDP, the environment, the table before training.
+fn text_model(o: &mut String, r: &HomeworkReport) {
     let t1 = &r.task1;
     let _ = writeln!(o, "== Task 1: parameters");
     let _ = writeln!(
@@ -446,7 +454,7 @@ pub fn render_text(r: &HomeworkReport) -> String {
         n = r.states.len(),
         a = r.actions.len()
     );
-    matlab_pages(&mut o, "T", &r.t_created, &r.states, &r.actions);
+    matlab_pages(o, "T", &r.t_created, &r.states, &r.actions);
     let _ = writeln!(o, "\n== Task 4: terminal states");
     let _ = writeln!(o, "MDP.TerminalStates = [{}]", r.terminal_states.join(" "));
     let _ = writeln!(
@@ -458,8 +466,8 @@ pub fn render_text(r: &HomeworkReport) -> String {
         o,
         "\n== Tasks 5-6: rewards R(:,:,:) = RewardNT, R(:,[s1 s8],:) = RewardT; deterministic moves"
     );
-    matlab_pages(&mut o, "R", &r.r, &r.states, &r.actions);
-    matlab_pages(&mut o, "T", &r.t, &r.states, &r.actions);
+    matlab_pages(o, "R", &r.r, &r.states, &r.actions);
+    matlab_pages(o, "T", &r.t, &r.states, &r.actions);
     let _ = writeln!(
         o,
         "\n== Task 7: env = rlMDPEnv(MDP): {} observations, {} actions, ResetFcn = [] (uniform over non-terminal states)",
@@ -470,7 +478,11 @@ pub fn render_text(r: &HomeworkReport) -> String {
         o,
         "\n== Task 8: qTable = rlTable(stateInfo, actionInfo), before training"
     );
-    table(&mut o, &r.actions, &r.states, &r.q_before);
+    table(o, &r.actions, &r.states, &r.q_before);
+}
+
+/// Tasks 9-12 as text: the agent and training options, the training summary, the greedy rollout.
+fn text_training(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(
         o,
         "\n== Tasks 9-10: critic (rlQValueFunction) and agent options"
@@ -542,8 +554,12 @@ pub fn render_text(r: &HomeworkReport) -> String {
             " (stopped at MaxSteps, no terminal state)"
         }
     );
+}
+
+/// The text's checks: the trained table, dynamic programming beside it, the other update rule.
+fn text_checks(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(o, "\n== Q-table after training (QTable{{1}})");
-    table(&mut o, &r.actions, &r.states, &r.q_after);
+    table(o, &r.actions, &r.states, &r.q_after);
     let _ = writeln!(
         o,
         "\n== Check against dynamic programming (value iteration, same discount)"
@@ -603,8 +619,7 @@ pub fn render_text(r: &HomeworkReport) -> String {
         alt.sim.cumulative_reward
     );
     let _ = writeln!(o, "  Q-table after training:");
-    table(&mut o, &r.actions, &r.states, &alt.q_after);
-    o
+    table(o, &r.actions, &r.states, &alt.q_after);
 }
 
 /// `s5 -left-> s4 -left-> s3`: a rollout on one line.
@@ -627,20 +642,25 @@ pub fn trajectory_line(sim: &SimRun) -> String {
 /// folder [`write_outputs`] writes).
 pub fn render_markdown(r: &HomeworkReport) -> String {
     let mut o = String::new();
+    markdown_model(&mut o, r);
+    markdown_agent(&mut o, r);
+    markdown_checks(&mut o, r);
+    o
+}
+
+/// A Q-table as a Markdown table, one row per state.
+fn q_table(o: &mut String, r: &HomeworkReport, q: &[Vec<f32>]) {
+    let _ = writeln!(o, "| state | {} |", r.actions.join(" | "));
+    let _ = writeln!(o, "|---|{}", "---:|".repeat(r.actions.len()));
+    for (name, row) in r.states.iter().zip(q) {
+        let row = row.iter().map(|&v| number(v)).collect::<Vec<_>>();
+        let _ = writeln!(o, "| {name} | {} |", row.join(" | "));
+    }
+}
+
+/// Tasks 1-7 in Markdown: the parameters, the MDP and its environment.
+fn markdown_model(o: &mut String, r: &HomeworkReport) {
     let t1 = &r.task1;
-    let fmt_row = |row: &[f32]| {
-        row.iter()
-            .map(|&v| number(v))
-            .collect::<Vec<_>>()
-            .join(" | ")
-    };
-    let q_table = |o: &mut String, q: &[Vec<f32>]| {
-        let _ = writeln!(o, "| state | {} |", r.actions.join(" | "));
-        let _ = writeln!(o, "|---|{}", "---:|".repeat(r.actions.len()));
-        for (name, row) in r.states.iter().zip(q) {
-            let _ = writeln!(o, "| {name} | {} |", fmt_row(row));
-        }
-    };
     let _ = writeln!(o, "## Finite MDP and Q-learning (Tasks 1-12)\n");
     let _ = writeln!(
         o,
@@ -690,6 +710,10 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         r.actions.len(),
         r.non_terminal_states.join(", ")
     );
+}
+
+/// Tasks 8-11 in Markdown: the table, the critic, the agent and the training.
+fn markdown_agent(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(o, "### Tasks 8-10: the table, the critic and the agent\n");
     let before_zero = r.q_before.iter().flatten().all(|&v| v == 0.0);
     let _ = writeln!(
@@ -732,6 +756,10 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         o,
         "![Episode reward and average reward per episode](learning-curve.png)\n"
     );
+}
+
+/// Task 12 in Markdown, with the check against dynamic programming and the other update rule.
+fn markdown_checks(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(
         o,
         "### Task 12: simulation and the check against dynamic programming\n"
@@ -748,7 +776,7 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
             .map_or("n/a".into(), |c| format!("{}", c.v_star))
     );
     let _ = writeln!(o, "Q-table after training:\n");
-    q_table(&mut o, &r.q_after);
+    q_table(o, r, &r.q_after);
     let _ = writeln!(
         o,
         "\nAgainst value iteration (`Q*` with the same discount):\n"
@@ -801,8 +829,7 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         trajectory_line(&alt.sim),
         alt.sim.cumulative_reward
     );
-    q_table(&mut o, &alt.q_after);
-    o
+    q_table(o, r, &alt.q_after);
 }
 
 impl HomeworkReport {

@@ -407,9 +407,153 @@ impl RunFiles {
     }
 }
 
+/// The loop's state at its first episode: fresh from the seed, or the saved resume state with
+/// the given options (after removing the temporary files a killed write left behind).
+fn starting_state(
+    config: &RunConfig,
+    start: Start,
+    files: &RunFiles,
+    obs_dim: usize,
+    act_dim: usize,
+    sample_time: f32,
+) -> Result<LoopState, TrainError> {
+    let opts = &config.train;
+    // Temporary files a killed write left behind (the run directory has one writer: this run).
+    let mut dirs = vec![files.dir.clone(), files.dir.join("resume")];
+    if let Ok(entries) = std::fs::read_dir(files.dir.join("checkpoints")) {
+        dirs.extend(entries.filter_map(Result::ok).map(|e| e.path()));
+    }
+    for dir in &dirs {
+        crate::io::remove_stale_temps(dir).map_err(|error| crate::io::FileError::Io {
+            what: format!("cleaning {}", dir.display()),
+            error,
+        })?;
+    }
+
+    // Fresh state, or the saved one.
+    let state = match start {
+        Start::Fresh => {
+            if files.resume_state().exists() || files.summary().exists() {
+                return Err(TrainError::Occupied(files.dir.clone()));
+            }
+            let mut rng = RunRng::seed_from_u64(opts.seed);
+            let agent = Td3::new(config.agent.clone(), obs_dim, act_dim, &mut rng);
+            LoopState {
+                config: config.clone(),
+                agent: agent.state().clone(),
+                noise: Noise::new(config.agent.exploration, act_dim, sample_time),
+                rng,
+                stats: Vec::new(),
+                total_steps: 0,
+                replay: Some(ReplayBuffer::new(
+                    config.agent.experience_buffer_length,
+                    obs_dim,
+                    act_dim,
+                )),
+            }
+        }
+        Start::Resume => {
+            if !files.resume_state().exists() {
+                return Err(TrainError::NoResumeState {
+                    dir: files.dir.clone(),
+                    every_secs: opts.resume_every_secs,
+                });
+            }
+            let saved = load_resume(&files.resume_state())?;
+            if !saved.config.same_run_as(config) {
+                return Err(CheckpointError::ConfigMismatch(files.resume_state()).into());
+            }
+            // The budget, checkpoints and resume cadence may have changed: from now on the
+            // given options are the run's.
+            LoopState {
+                config: config.clone(),
+                ..saved
+            }
+        }
+    };
+    Ok(state)
+}
+
+/// The caller's buffers an episode steps through.
+struct StepBuffers {
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
+/// What [`run_episode`] returns.
+struct EpisodeSums {
+    reward: f64,
+    discounted_return: f64,
+    steps: usize,
+}
+
+/// One episode's steps from the observation in `buffers.obs` (the plant already reset): act,
+/// step the plant, store the transition, update the agent; at most `limit` steps.
+fn run_episode<E: Env + ?Sized>(
+    env: &mut E,
+    agent: &mut Td3,
+    replay: &mut ReplayBuffer,
+    state: &mut LoopState,
+    buffers: &mut StepBuffers,
+    limit: usize,
+) -> Result<EpisodeSums, TrainError> {
+    let config = &state.config;
+    let opts = &config.train;
+    let gamma = f64::from(config.agent.discount_factor);
+    let StepBuffers {
+        obs,
+        next_obs,
+        action,
+    } = buffers;
+    let mut episode_reward = 0.0f64;
+    let mut discounted_return = 0.0f64;
+    let mut discount = 1.0f64;
+    let mut steps = 0;
+    while steps < limit {
+        // Act: uniform random during warm-up, else the actor plus exploration noise.
+        if state.total_steps < opts.warmup_steps as u64 {
+            action
+                .iter_mut()
+                .for_each(|a| *a = state.rng.random_range(-1.0f32..1.0));
+        } else {
+            agent.act(obs, action);
+            state.noise.perturb(&mut state.rng, action);
+        }
+        // Step the plant; reaching the loop's step limit is a truncation (bootstrap).
+        let step = env.step(action, next_obs)?;
+        steps += 1;
+        state.total_steps += 1;
+        episode_reward += f64::from(step.reward);
+        discounted_return += discount * f64::from(step.reward);
+        discount *= gamma;
+        replay.push(obs, action, step.reward, next_obs, step.terminated);
+        // Update once per step once warm-up is over and a minibatch is stored.
+        if state.total_steps > opts.warmup_steps as u64
+            && replay.len() >= config.agent.mini_batch_size
+        {
+            agent.update(replay, &mut state.rng);
+        }
+        std::mem::swap(obs, next_obs);
+        if step.done() {
+            break;
+        }
+    }
+    Ok(EpisodeSums {
+        reward: episode_reward,
+        discounted_return,
+        steps,
+    })
+}
+
 /// Trains an agent on `env` with `config`, writing everything into `out_dir`; `start` says
 /// whether to continue the run found there. The loop is single-threaded unless `threads` is 2
 /// (twin critics side by side; the same numbers).
+///
+/// One function in MATLAB's order (start state, per episode: vary and reset, the steps,
+/// statistics, stop criteria, checkpoints, resume state; then the final files), so that the
+/// order of every effect on the run files can be read top to bottom; the parts that stand
+/// alone are [`starting_state`] and [`run_episode`].
 pub fn run<E: Env + ?Sized>(
     config: &RunConfig,
     env: &mut E,
@@ -432,59 +576,7 @@ pub fn run<E: Env + ?Sized>(
         dir: out_dir.to_path_buf(),
     };
     let opts = &config.train;
-    // Temporary files a killed write left behind (the run directory has one writer: this run).
-    let mut dirs = vec![out_dir.to_path_buf(), out_dir.join("resume")];
-    if let Ok(entries) = std::fs::read_dir(out_dir.join("checkpoints")) {
-        dirs.extend(entries.filter_map(Result::ok).map(|e| e.path()));
-    }
-    for dir in &dirs {
-        crate::io::remove_stale_temps(dir).map_err(|error| crate::io::FileError::Io {
-            what: format!("cleaning {}", dir.display()),
-            error,
-        })?;
-    }
-
-    // Fresh state, or the saved one.
-    let mut state = match start {
-        Start::Fresh => {
-            if files.resume_state().exists() || files.summary().exists() {
-                return Err(TrainError::Occupied(out_dir.to_path_buf()));
-            }
-            let mut rng = RunRng::seed_from_u64(opts.seed);
-            let agent = Td3::new(config.agent.clone(), obs_dim, act_dim, &mut rng);
-            LoopState {
-                config: config.clone(),
-                agent: agent.state().clone(),
-                noise: Noise::new(config.agent.exploration, act_dim, spec.sample_time),
-                rng,
-                stats: Vec::new(),
-                total_steps: 0,
-                replay: Some(ReplayBuffer::new(
-                    config.agent.experience_buffer_length,
-                    obs_dim,
-                    act_dim,
-                )),
-            }
-        }
-        Start::Resume => {
-            if !files.resume_state().exists() {
-                return Err(TrainError::NoResumeState {
-                    dir: out_dir.to_path_buf(),
-                    every_secs: opts.resume_every_secs,
-                });
-            }
-            let saved = load_resume(&files.resume_state())?;
-            if !saved.config.same_run_as(config) {
-                return Err(CheckpointError::ConfigMismatch(files.resume_state()).into());
-            }
-            // The budget, checkpoints and resume cadence may have changed: from now on the
-            // given options are the run's.
-            LoopState {
-                config: config.clone(),
-                ..saved
-            }
-        }
-    };
+    let mut state = starting_state(config, start, &files, obs_dim, act_dim, spec.sample_time)?;
     crate::io::write_json_atomic(&files.options(), config)?;
 
     let mut agent = Td3::from_state(config.agent.clone(), obs_dim, act_dim, state.agent.clone());
@@ -500,9 +592,11 @@ pub fn run<E: Env + ?Sized>(
         opts.max_steps_per_episode.min(spec.max_steps)
     };
     let seeds = eval_seeds(opts.eval_episodes);
-    let mut obs = vec![0.0f32; obs_dim];
-    let mut next_obs = vec![0.0f32; obs_dim];
-    let mut action = vec![0.0f32; act_dim];
+    let mut buffers = StepBuffers {
+        obs: vec![0.0f32; obs_dim],
+        next_obs: vec![0.0f32; obs_dim],
+        action: vec![0.0f32; act_dim],
+    };
     let t0 = Instant::now();
     let steps_at_start = state.total_steps;
     let mut last_resume = Instant::now();
@@ -521,43 +615,19 @@ pub fn run<E: Env + ?Sized>(
                     .draw(randomization_seed(opts.seed, episode)),
             )?;
         }
-        env.reset(episode_seed(opts.seed, episode), &mut obs)?;
+        env.reset(episode_seed(opts.seed, episode), &mut buffers.obs)?;
         state.noise.reset();
-        let episode_q0 = f64::from(agent.q0(&obs));
-        let mut episode_reward = 0.0f64;
-        let mut discounted_return = 0.0f64;
-        let mut discount = 1.0f64;
-        let gamma = f64::from(config.agent.discount_factor);
-        let mut steps = 0;
-        while steps < limit {
-            // Act: uniform random during warm-up, else the actor plus exploration noise.
-            if state.total_steps < opts.warmup_steps as u64 {
-                action
-                    .iter_mut()
-                    .for_each(|a| *a = state.rng.random_range(-1.0f32..1.0));
-            } else {
-                agent.act(&obs, &mut action);
-                state.noise.perturb(&mut state.rng, &mut action);
-            }
-            // Step the plant; reaching the loop's step limit is a truncation (bootstrap).
-            let step = env.step(&action, &mut next_obs)?;
-            steps += 1;
-            state.total_steps += 1;
-            episode_reward += f64::from(step.reward);
-            discounted_return += discount * f64::from(step.reward);
-            discount *= gamma;
-            replay.push(&obs, &action, step.reward, &next_obs, step.terminated);
-            // Update once per step once warm-up is over and a minibatch is stored.
-            if state.total_steps > opts.warmup_steps as u64
-                && replay.len() >= config.agent.mini_batch_size
-            {
-                agent.update(&replay, &mut state.rng);
-            }
-            std::mem::swap(&mut obs, &mut next_obs);
-            if step.done() {
-                break;
-            }
-        }
+        let episode_q0 = f64::from(agent.q0(&buffers.obs));
+        let sums = run_episode(
+            env,
+            &mut agent,
+            &mut replay,
+            &mut state,
+            &mut buffers,
+            limit,
+        )?;
+        let (episode_reward, discounted_return, steps) =
+            (sums.reward, sums.discounted_return, sums.steps);
 
         // Episode statistics (MATLAB's running averages over the last min(k, N) episodes).
         let window = opts.score_averaging_window_length;
@@ -597,7 +667,6 @@ pub fn run<E: Env + ?Sized>(
             distance,
         };
         log.append(&stats)?;
-        state.stats.push(stats.clone());
         let rate =
             (state.total_steps - steps_at_start) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
         progress.update(
@@ -609,16 +678,10 @@ pub fn run<E: Env + ?Sized>(
         );
 
         // Stop criteria (checked after every episode).
-        let value = match opts.stop_training_criteria {
-            StopCriterion::None => f64::NEG_INFINITY,
-            StopCriterion::AverageReward => average_reward,
-            StopCriterion::EpisodeReward => episode_reward,
-            StopCriterion::AverageSteps => average_steps,
-            StopCriterion::GlobalStepCount => state.total_steps as f64,
-            StopCriterion::EpisodeCount => episode as f64,
-        };
-        let stop =
-            opts.stop_training_criteria != StopCriterion::None && value >= opts.stop_training_value;
+        let stop = opts
+            .stop_training_criteria
+            .met(&stats, opts.stop_training_value);
+        state.stats.push(stats);
 
         // Checkpoints at the requested episode counts.
         if opts.checkpoints.contains(&episode) {

@@ -26,6 +26,22 @@ pub enum StopCriterion {
     EpisodeCount,
 }
 
+impl StopCriterion {
+    /// Whether the statistic this criterion watches has reached `value` after the episode of
+    /// `stats` (never for [`StopCriterion::None`]).
+    pub fn met(self, stats: &super::EpisodeStats, value: f64) -> bool {
+        let statistic = match self {
+            StopCriterion::None => return false,
+            StopCriterion::AverageReward => stats.average_reward,
+            StopCriterion::EpisodeReward => stats.episode_reward,
+            StopCriterion::AverageSteps => stats.average_steps,
+            StopCriterion::GlobalStepCount => stats.total_agent_steps as f64,
+            StopCriterion::EpisodeCount => stats.episode as f64,
+        };
+        statistic >= value
+    }
+}
+
 /// Options of the training loop. Names follow MATLAB's `rlTrainingOptions` where it has one.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainOptions {
