@@ -639,6 +639,15 @@ fn machine() -> String {
     crate::machine::summary()
 }
 
+/// Each seed's mean evaluation return of `d` at checkpoint `c`.
+fn at(d: &AlgoData<'_>, c: usize) -> Vec<f64> {
+    d.runs
+        .iter()
+        .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
+        .map(|e| e.mean_return())
+        .collect()
+}
+
 /// Statements computed from the results; each names the numbers behind it.
 fn observations(
     outcome: &Task13Outcome,
@@ -650,10 +659,25 @@ fn observations(
         [a, b] => [a, b],
         _ => return out,
     };
-    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
+    faster(&mut out, outcome, [a, b], checkpoints);
+    higher(&mut out, outcome, [a, b], checkpoints);
+    steadiness(&mut out, outcome, [a, b], checkpoints);
+    more_training(&mut out, outcome, [a, b], checkpoints);
+    walking_seeds(&mut out, outcome, [a, b], checkpoints);
+    q0_against_return(&mut out, outcome, [a, b], checkpoints);
+    matlab_context(&mut out, outcome, [a, b], checkpoints);
+    out
+}
 
-    // Which learned faster: the first episode at which the seed-mean AverageReward covers half
-    // the way from where both started (after one full averaging window) to the best peak.
+/// Which learned faster: the first episode at which the seed-mean AverageReward covers half
+/// the way from where both started (after one full averaging window) to the best peak.
+fn faster(
+    out: &mut Vec<String>,
+    outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let window = super::averaging_window(outcome.config.episodes);
     let start_at = |c: &Curve| c.points.get(window - 1).map_or(f64::NAN, |p| p.1);
     let base = start_at(&a.average_reward).min(start_at(&b.average_reward));
@@ -683,15 +707,16 @@ fn observations(
             show(fb)
         ));
     }
+}
 
-    // Which ends higher, checkpoint by checkpoint, against the spread over seeds.
-    let at = |d: &AlgoData<'_>, c: usize| -> Vec<f64> {
-        d.runs
-            .iter()
-            .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
-            .map(|e| e.mean_return())
-            .collect()
-    };
+/// Which ends higher, checkpoint by checkpoint, against the spread over seeds.
+fn higher(
+    out: &mut Vec<String>,
+    outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let (mut a_higher, mut ties) = (0, 0);
     let mut clear = 0;
     let mut parts = Vec::new();
@@ -724,8 +749,16 @@ fn observations(
          {b_higher} of {n} checkpoints{tied}{spread}.",
         parts.join(", ")
     ));
+}
 
-    // Steadiness: spread over seeds at the last checkpoint, and the fall from each seed's peak.
+/// Steadiness: spread over seeds at the last checkpoint, and the fall from each seed's peak.
+fn steadiness(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     if let Some(&c) = checkpoints.last() {
         let steadiness = |d: &AlgoData<'_>| -> (f64, f64) {
             let (_, sd) = mean_std(&at(d, c));
@@ -765,8 +798,15 @@ fn observations(
             ));
         }
     }
+}
 
-    // More training: first to last checkpoint.
+/// More training: first to last checkpoint.
+fn more_training(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
     if let (Some(&c0), Some(&c1)) = (checkpoints.first(), checkpoints.last()) {
         for d in [a, b] {
             let (m0, _) = mean_std(&at(d, c0));
@@ -782,8 +822,15 @@ fn observations(
             ));
         }
     }
+}
 
-    // Walking seeds.
+/// Walking seeds.
+fn walking_seeds(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
     for d in [a, b] {
         let walking = d
             .runs
@@ -804,8 +851,15 @@ fn observations(
             100.0 * best
         ));
     }
+}
 
-    // Q0 against the real discounted return of the same episodes.
+/// Q0 against the real discounted return of the same episodes.
+fn q0_against_return(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
     for d in [a, b] {
         let mut diffs = Vec::new();
         let mut q0s = Vec::new();
@@ -837,8 +891,16 @@ fn observations(
             algo_title(d.algorithm)
         ));
     }
+}
 
-    // MATLAB's published comparison, for context.
+/// MATLAB's published comparison, for context.
+fn matlab_context(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let last = checkpoints.last().copied().unwrap_or(0);
     let final_avg = |d: &AlgoData<'_>| d.average_reward.last();
     out.push(format!(
@@ -849,7 +911,6 @@ fn observations(
         final_avg(a),
         final_avg(b)
     ));
-    out
 }
 
 #[cfg(test)]
