@@ -28,7 +28,7 @@ fn policy_file(algorithm: &str) -> PathBuf {
 /// Observations the f32 policy sees on the biped, episodes from `first_seed` on.
 fn rollouts(policy: &LoadedPolicy, first_seed: u64, rows: usize) -> anyhow::Result<Vec<f32>> {
     let mut env = make(PlantKind::Biped)?;
-    policy.record_observations(env.as_mut(), first_seed, rows)
+    Ok(policy.record_observations(env.as_mut(), first_seed, rows)?)
 }
 
 /// Where to round: per tensor `k` (0 = the normalized observation, `k` = layer `k - 1`'s

@@ -456,7 +456,7 @@ fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
                 desc.actions()
             );
         }
-        reference.record_observations(env.as_mut(), first_seed, rows)
+        Ok(reference.record_observations(env.as_mut(), first_seed, rows)?)
     };
     let calib = match (&args.calib, args.random, args.calib_env) {
         (Some(path), _, _) => read_obs_csv(path, n_obs)?,

@@ -94,4 +94,7 @@ pub enum PolicyBuildError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The plant refused a call while observations were recorded.
+    #[error("plant error: {0}")]
+    Env(#[from] crate::plant::EnvError),
 }

@@ -88,7 +88,7 @@ impl LoadedPolicy {
         env: &mut dyn crate::plant::Env,
         first_seed: u64,
         rows: usize,
-    ) -> anyhow::Result<Vec<f32>> {
+    ) -> Result<Vec<f32>, PolicyBuildError> {
         let spec = env.spec().clone();
         let (mut obs, mut action) = (vec![0.0; spec.obs_dim()], vec![0.0; spec.act_dim()]);
         let mut out = Vec::new();

@@ -13,7 +13,7 @@
 //! Loading checks each in turn, then the table's dimensions against its names, and (for `sim`)
 //! the names against the spec, so a file from another MDP is refused with a clear message.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use rlfc_core::tabular::{AgentOptions, Method, QTable, UpdateRule};
 use serde::{Deserialize, Serialize};
@@ -54,6 +54,25 @@ pub enum AgentFileError {
     /// The table belongs to another MDP.
     #[error("agent does not match the spec: {0}")]
     Mismatch(String),
+    /// The file could not be read.
+    #[error("cannot read {}: {error}", .path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        error: std::io::Error,
+    },
+    /// The file at `path` was refused.
+    #[error("{}: {reason}", .path.display())]
+    In {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: Box<AgentFileError>,
+    },
+    /// The file could not be written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
 }
 
 /// The saved agent options (the core enums as strings, so the file reads on its own).
@@ -263,17 +282,21 @@ impl AgentFile {
     }
 
     /// Writes the file atomically.
-    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn save(&self, path: &Path) -> Result<(), AgentFileError> {
         crate::io::write_atomic(path, &self.to_bytes()?)?;
         Ok(())
     }
 
     /// Reads and checks a file.
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
-        use anyhow::Context;
-        let bytes =
-            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        Self::from_bytes(&bytes).with_context(|| format!("{}", path.display()))
+    pub fn load(path: &Path) -> Result<Self, AgentFileError> {
+        let bytes = std::fs::read(path).map_err(|error| AgentFileError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        Self::from_bytes(&bytes).map_err(|reason| AgentFileError::In {
+            path: path.to_path_buf(),
+            reason: Box::new(reason),
+        })
     }
 }
 

@@ -19,6 +19,8 @@ use rlfc_core::tabular::{
 };
 use serde::Serialize;
 
+use crate::io::FileError;
+
 use super::{
     DpMethod, EpisodeRecord, SimRun, StateComparison, TableKind, compare, episodes_csv,
     method_name, optimal_expected_return, rule_name, simulate, solve, stop_name, train_agent,
@@ -879,9 +881,11 @@ pub const OUTPUT_FILES: [&str; 6] = [
 /// whole [`HomeworkReport`]), `report.txt` ([`render_text`]) and `report.md`
 /// ([`render_markdown`]). Every file is written atomically. Returns the paths, in
 /// [`OUTPUT_FILES`] order.
-pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> Result<Vec<PathBuf>, HomeworkError> {
+    std::fs::create_dir_all(dir).map_err(|error| FileError::Io {
+        what: format!("cannot create {}", dir.display()),
+        error,
+    })?;
     let [curve, csv, alt_csv, json, text, markdown] = OUTPUT_FILES.map(|f| dir.join(f));
     learning_curve(report).save(&curve)?;
     crate::io::write_atomic(&csv, episodes_csv(&report.episodes).as_bytes())?;
@@ -893,6 +897,21 @@ pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> anyhow::Result<Vec<
     crate::io::write_atomic(&text, render_text(report).as_bytes())?;
     crate::io::write_atomic(&markdown, render_markdown(report).as_bytes())?;
     Ok(vec![curve, csv, alt_csv, json, text, markdown])
+}
+
+/// Why the homework's Tasks 1-12 could not run or be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HomeworkError {
+    /// The core refused the homework's MDP, agent or options.
+    #[error("homework MDP: {0}")]
+    Mdp(#[from] MdpError),
+    /// A file could not be written.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// The learning curve could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
 }
 
 /// What a caller of [`run_homework_to_dir`] needs without parsing the files.
@@ -1001,13 +1020,13 @@ impl HomeworkSummary {
 /// let summary = run_homework_to_dir(&HomeworkOptions::default(), "out/mdp".as_ref())?;
 /// println!("Task 12 cumulative reward: {}", summary.sim_cumulative_reward);
 /// // include summary.markdown in the report
-/// # anyhow::Ok(())
+/// # Ok::<(), rlfc_host_sim::tabular::homework::HomeworkError>(())
 /// ```
 pub fn run_homework_to_dir(
     options: &HomeworkOptions,
     dir: &Path,
-) -> anyhow::Result<HomeworkSummary> {
-    let report = run_homework(options).map_err(|e| anyhow::anyhow!("homework MDP: {e}"))?;
+) -> Result<HomeworkSummary, HomeworkError> {
+    let report = run_homework(options)?;
     let files = write_outputs(&report, dir)?;
     Ok(HomeworkSummary::new(&report, files))
 }
