@@ -209,8 +209,32 @@ fn ground_groups() -> InteractionGroups {
     InteractionGroups::new(Group::GROUP_1, Group::ALL, InteractionTestMode::And)
 }
 
+/// The ground: a fixed box whose top face passes through the origin, tilted by the slope
+/// (positive slope = uphill in +x).
+fn insert_ground(
+    options: &BipedOptions,
+    bodies: &mut RigidBodySet,
+    colliders: &mut ColliderSet,
+) -> ColliderHandle {
+    let ground_half = [50.0_f32, 1.0_f32];
+    let slope = options.slope;
+    let ground_centre = Vector::new(ground_half[1] * slope.sin(), -ground_half[1] * slope.cos());
+    let ground = bodies.insert(RigidBodyBuilder::fixed().pose(Pose::new(ground_centre, slope)));
+    colliders.insert_with_parent(
+        ColliderBuilder::cuboid(ground_half[0], ground_half[1])
+            .friction(options.friction)
+            .friction_combine_rule(CoefficientCombineRule::Average)
+            .restitution(0.0)
+            .collision_groups(ground_groups()),
+        ground,
+        bodies,
+    )
+}
+
 /// Builds the world: ground, torso, two legs, joints, with straight legs and flat feet
-/// (all joint coordinates 0), the torso upright above x = 0.
+/// (all joint coordinates 0), the torso upright above x = 0. One function for the bodies,
+/// colliders and joints, because their insertion order fixes rapier's handles and the
+/// multibody's root, and the world must be the same bytes for the same options.
 pub(crate) fn build(options: &BipedOptions) -> (World, Handles) {
     let mut bodies = RigidBodySet::new();
     let mut colliders = ColliderSet::new();
@@ -218,21 +242,7 @@ pub(crate) fn build(options: &BipedOptions) -> (World, Handles) {
     let [torso_mp, thigh_mp, shin_mp, foot_mp] = mass_properties(options);
     let mprops = |m: MassInertia| MassProperties::new(Vector::ZERO, m.mass, m.inertia);
 
-    // Ground: a fixed box whose top face passes through the origin, tilted by the slope
-    // (positive slope = uphill in +x).
-    let ground_half = [50.0_f32, 1.0_f32];
-    let slope = options.slope;
-    let ground_centre = Vector::new(ground_half[1] * slope.sin(), -ground_half[1] * slope.cos());
-    let ground = bodies.insert(RigidBodyBuilder::fixed().pose(Pose::new(ground_centre, slope)));
-    let ground_collider = colliders.insert_with_parent(
-        ColliderBuilder::cuboid(ground_half[0], ground_half[1])
-            .friction(options.friction)
-            .friction_combine_rule(CoefficientCombineRule::Average)
-            .restitution(0.0)
-            .collision_groups(ground_groups()),
-        ground,
-        &mut bodies,
-    );
+    let ground_collider = insert_ground(options, &mut bodies, &mut colliders);
 
     // Straight pose: ankle 1 cm above the ground, hip 20 cm above the ankle.
     let hip = Vector::new(0.0, FOOT_Z + THIGH_LENGTH + SHIN_LENGTH);
