@@ -395,8 +395,18 @@ fn markdown(
     checkpoints: &[usize],
     notes: &[String],
 ) -> String {
-    let cfg = &outcome.config;
     let mut md = String::new();
+    title_section(&mut md, outcome, checkpoints);
+    training_time(&mut md, outcome);
+    checkpoint_tables(&mut md, algos, checkpoints);
+    observations_section(&mut md, notes);
+    exports_section(&mut md, outcome);
+    md
+}
+
+/// The title, the command and what the study ran.
+fn title_section(md: &mut String, outcome: &Task13Outcome, checkpoints: &[usize]) {
+    let cfg = &outcome.config;
     let _ = writeln!(md, "# Task 13: DDPG vs TD3 on the rlfc walking biped\n");
     let _ = writeln!(md, "Produced by:\n\n```\n{}\n```\n", cfg.command);
     let _ = writeln!(
@@ -422,8 +432,10 @@ fn markdown(
          evaluation episodes with its 95 % confidence interval (Student t), and the walk rate \
          with its 95 % Wilson interval.\n"
     );
+}
 
-    // Training speed.
+/// The training time of every run against MATLAB's.
+fn training_time(md: &mut String, outcome: &Task13Outcome) {
     let _ = writeln!(md, "## Training time\n");
     let _ = writeln!(
         md,
@@ -457,8 +469,10 @@ fn markdown(
          shared the machine's cores with each other and whatever else ran, so these are upper \
          bounds. MATLAB's figures are from its example (4 workers).\n"
     );
+}
 
-    // Checkpoint tables.
+/// The greedy evaluation at each checkpoint, one table per checkpoint.
+fn checkpoint_tables(md: &mut String, algos: &[AlgoData<'_>], checkpoints: &[usize]) {
     let _ = writeln!(md, "## Greedy evaluation at each checkpoint\n");
     for &c in checkpoints {
         let _ = writeln!(md, "### After {c} episodes\n");
@@ -515,16 +529,20 @@ fn markdown(
         "![learning curves](learning_curves.png)\n\n![checkpoints](checkpoints.png)\n"
     );
 
-    matlab_table(&mut md, algos);
+    matlab_table(md, algos);
+}
 
-    // Observations.
+/// What the numbers show.
+fn observations_section(md: &mut String, notes: &[String]) {
     let _ = writeln!(md, "## What the numbers show\n");
     for line in notes {
         let _ = writeln!(md, "- {line}");
     }
     let _ = writeln!(md);
+}
 
-    // Exports.
+/// The exported policies, the robustness section and the data files.
+fn exports_section(md: &mut String, outcome: &Task13Outcome) {
     if !outcome.exports.is_empty() {
         let _ = writeln!(md, "## Exported policies\n");
         let _ = writeln!(
@@ -573,7 +591,6 @@ fn markdown(
          evaluation episode), `curves.csv` (the plotted curves), `summary.json`, and every run's \
          `runs/<run>/episodes.csv`."
     );
-    md
 }
 
 /// The seed means of AverageReward and EpisodeQ0 beside MATLAB's at the episodes MATLAB
