@@ -265,7 +265,7 @@ fn update_config(config: BenchConfig) -> Option<(&'static str, Td3Options, (usiz
     })
 }
 
-/// Runs `rlfc bench`.
+/// Runs `rlfc bench`: the benchmarks in the order they print, each a few lines.
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     for &threads in &args.threads {
         bounds::capped(

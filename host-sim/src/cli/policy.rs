@@ -408,6 +408,8 @@ fn observations(source: &ObsSource, n_obs: usize) -> anyhow::Result<Vec<f32>> {
 /// in memory (29 floats for the biped) and costs one forward pass per candidate.
 const MAX_ROWS: usize = 1_000_000;
 
+/// `rlfc policy quantize`: every option and output path checked, the observations gathered,
+/// the quantization and its error ([`quantize_and_measure`]), then the table it prints.
 fn run_quantize(args: &QuantizeArgs) -> anyhow::Result<()> {
     let format = args.format.number_format(args.weight_bits)?;
     // Every option and output path before the calibration work.

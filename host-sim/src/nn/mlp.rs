@@ -494,6 +494,10 @@ impl Mlp {
     ///
     /// Without `grads`, only the layers down to the side input's are visited: the actor step
     /// needs `dQ/da` and nothing of the critic's own gradient.
+    ///
+    /// One function for the whole backward pass, layer by layer from the output: the tape,
+    /// the gradient buffers and the side input are indexed together, and splitting the loop
+    /// would pass all of them around.
     pub fn backward(
         &self,
         tape: &mut Tape,

@@ -194,7 +194,9 @@ pub struct Outcome {
     pub wall_seconds: f64,
 }
 
-/// Runs the study and writes its report; `progress` counts episodes.
+/// Runs the study and writes its report; `progress` counts episodes. One function for the
+/// worker threads and the shared queue of points they take from, whose lifetimes are bound
+/// together by the thread scope.
 pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
     study.validate()?;
     let t0 = Instant::now();

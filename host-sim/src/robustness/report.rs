@@ -465,6 +465,8 @@ fn figures(outcome: &Outcome) -> anyhow::Result<Figures> {
     Ok(Figures { margins, pairs })
 }
 
+/// The report: the study, the per-axis margins, the push sizes, the pairs and the grid, in
+/// the order they print (each section a few lines of table code).
 fn markdown(outcome: &Outcome, analysis: &Analysis, figures: &Figures) -> String {
     let study = &outcome.study;
     let labels: Vec<&str> = study.policies.iter().map(|p| p.label.as_str()).collect();

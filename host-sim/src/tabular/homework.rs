@@ -202,7 +202,9 @@ pub fn alternative_options(agent: &AgentOptions) -> AgentOptions {
     }
 }
 
-/// Runs Tasks 1-12 with `options` and checks the result against dynamic programming.
+/// Runs Tasks 1-12 with `options` and checks the result against dynamic programming. One
+/// function in the homework's order: each Task uses what the ones before it built, and the
+/// report's fields are filled as the Tasks produce them.
 pub fn run_homework(options: &HomeworkOptions) -> Result<HomeworkReport, MdpError> {
     let created = HomeworkMdp::new(8, 2, [0.0; 128], [0.0; 128])?;
     let mdp = homework_mdp()?;

@@ -355,7 +355,8 @@ fn toml_location(text: &str, span: Option<std::ops::Range<usize>>) -> String {
 }
 
 impl SpecFile {
-    /// Builds and validates the model.
+    /// Builds and validates the model: every check in the order the errors are reported
+    /// (caps before names, names before entries), so one function.
     pub fn load(&self) -> Result<LoadedMdp, SpecError> {
         match (&self.mdp, &self.grid) {
             (Some(mdp), None) => mdp.load(),
