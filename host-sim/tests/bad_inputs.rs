@@ -179,10 +179,28 @@ fn train_refuses_bad_values_before_training() {
         .collect();
     let table: Vec<(&[&str], &str)> = table.iter().map(|(a, e)| (&a[..], *e)).collect();
     check(&table);
-    check(&[(
-        &["train", "--resume", "missing"],
-        "is missing a run directory?",
-    )]);
+    check(&[
+        (
+            &["train", "--resume", "missing"],
+            "is missing a run directory?",
+        ),
+        (
+            &["train", "--env", "noise", "--out", "run"],
+            "the noise plant has nothing to learn",
+        ),
+        (
+            &[
+                "train",
+                "--env",
+                "cart",
+                "--randomize",
+                "mass=0.9:1.1",
+                "--out",
+                "run",
+            ],
+            "only the biped has variation axes",
+        ),
+    ]);
 }
 
 #[test]
