@@ -12,7 +12,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use indicatif::MultiProgress;
 use rlfc_firmware_sim::{BoardConfig, FaultConfig, QemuOptions};
 
@@ -23,6 +22,27 @@ use crate::plant::PlantKind;
 use crate::plant::biped::BipedOptions;
 use crate::study::{self, BipedPreset, Task13Config, Task13Outcome};
 use crate::tabular::homework::{HomeworkOptions, run_homework_to_dir};
+
+/// Why `rlfc homework` stopped.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// An option outside its allowed range.
+    #[error(transparent)]
+    Option(#[from] crate::bounds::OptionError),
+    /// Tasks 1-12 failed.
+    #[error(transparent)]
+    Tabular(#[from] crate::tabular::homework::HomeworkError),
+    /// Task 13's study failed.
+    #[error(transparent)]
+    Study(#[from] study::StudyError),
+    /// The deployment check failed.
+    #[error(transparent)]
+    Deploy(#[from] crate::deploy::hil::DeployError),
+    /// A file could not be written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
+}
 
 /// What `rlfc homework` runs.
 #[derive(Clone, Debug)]
@@ -65,7 +85,7 @@ pub struct DeployCheck {
 }
 
 /// Runs the homework into `request.out`.
-pub fn run(request: &HomeworkRequest) -> anyhow::Result<HomeworkOutcome> {
+pub fn run(request: &HomeworkRequest) -> Result<HomeworkOutcome, RunError> {
     let args = request;
     let t0 = Instant::now();
     let out = &args.out;
@@ -95,7 +115,10 @@ pub fn run(request: &HomeworkRequest) -> anyhow::Result<HomeworkOutcome> {
         robustness: true,
     };
     config.validate()?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|error| crate::io::FileError::Io {
+        what: format!("creating {}", out.display()),
+        error,
+    })?;
     let mut md = String::new();
     let _ = writeln!(md, "# The homework with rlfc\n");
     let _ = writeln!(md, "Produced by `{}`.\n", args.command.clone());
@@ -116,7 +139,7 @@ pub fn run(request: &HomeworkRequest) -> anyhow::Result<HomeworkOutcome> {
 }
 
 /// Part 1: Tasks 1-12 into `out/mdp/`, and their section of the report.
-fn tasks_1_to_12(md: &mut String, out: &Path) -> anyhow::Result<()> {
+fn tasks_1_to_12(md: &mut String, out: &Path) -> Result<(), RunError> {
     let mdp_dir = out.join("mdp");
     let mdp = run_homework_to_dir(&HomeworkOptions::default(), &mdp_dir)?;
     let _ = writeln!(md, "## Tasks 1-12: the finite MDP and Q-learning\n");
@@ -201,7 +224,7 @@ fn deployment(
     config: &Task13Config,
     outcome: &Task13Outcome,
     qemu: bool,
-) -> anyhow::Result<Vec<DeployCheck>> {
+) -> Result<Vec<DeployCheck>, RunError> {
     let _ = writeln!(
         md,
         "## Deployment: the exported policy in the simulated MCU loop\n"
@@ -274,7 +297,7 @@ fn deployment(
 
 /// Runs what `rlfc hil --policy FILE --plant biped --episodes 3 [--qemu] --json JSON` runs,
 /// writes its JSON, and returns its figures.
-fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> anyhow::Result<PolicyFigures> {
+fn deployment_check(policy: &Path, qemu: bool, json: &Path) -> Result<PolicyFigures, RunError> {
     let options = DeployOptions {
         plant: PlantKind::Biped,
         biped: BipedOptions::default(),

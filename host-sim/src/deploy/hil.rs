@@ -5,7 +5,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, bail};
 use rlfc_core::link::Stats;
 use rlfc_firmware_sim::{
     BoardConfig, DirectEpisode, ElfMemory, FaultConfig, FirmwareKind, HilOptions, HilReport, Plant,
@@ -17,6 +16,44 @@ use serde::Serialize;
 use crate::io::write_json_atomic;
 use crate::plant::biped::BipedOptions;
 use crate::plant::{PlantKind, make_hil};
+
+/// Why a policy could not be deployed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DeployError {
+    /// The policy file does not decode.
+    #[error("{}: {error}", .path.display())]
+    Decode {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        error: rlfc_core::policy::PolicyError,
+    },
+    /// The policy file's contents are unusable.
+    #[error(transparent)]
+    Format(#[from] rlfc_core::policy::PolicyError),
+    /// The policy's sizes are not the plant's, or not a size the host reference is built for.
+    #[error("{0}")]
+    Sizes(String),
+    /// The plant could not be built.
+    #[error(transparent)]
+    Make(#[from] crate::plant::MakeError),
+    /// The host-side controller refused the policy.
+    #[error(transparent)]
+    Controller(#[from] rlfc_firmware_sim::PolicyControllerError),
+    /// The HIL session failed (or its options are unusable).
+    #[error(transparent)]
+    Hil(#[from] rlfc_firmware_sim::HilError),
+    /// The firmware could not be built or read.
+    #[error(transparent)]
+    Firmware(#[from] rlfc_firmware_sim::FirmwareError),
+    /// QEMU could not be started.
+    #[error(transparent)]
+    Device(#[from] rlfc_firmware_sim::DeviceError),
+    /// A file could not be read or written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
+}
 
 /// Where and how [`deploy`] runs a policy: what `rlfc hil`'s policy mode takes.
 #[derive(Clone, Debug)]
@@ -42,21 +79,27 @@ pub struct DeployOptions {
 
 /// Runs the policy file at `path` on the host and on the board `options` selects (the
 /// simulated MCU, or the firmware under QEMU), closing the loop around `options.plant`.
-pub fn deploy(path: &Path, options: &DeployOptions) -> anyhow::Result<Deployment> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let file = rlfc_firmware_sim::PolicyBytes::new(&bytes)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+pub fn deploy(path: &Path, options: &DeployOptions) -> Result<Deployment, DeployError> {
+    let bytes = std::fs::read(path).map_err(|error| crate::io::FileError::Io {
+        what: format!("reading {}", path.display()),
+        error,
+    })?;
+    let file =
+        rlfc_firmware_sim::PolicyBytes::new(&bytes).map_err(|error| DeployError::Decode {
+            path: path.to_path_buf(),
+            error,
+        })?;
     let policy = file.policy()?;
     let (obs, act) = (policy.observations(), policy.actions());
     let noise_steps = options.steps.unwrap_or(200);
     let mut plant = make_hil(options.plant, &options.biped, obs, act, noise_steps)?;
     if plant.obs_dim() != obs || plant.act_dim() != act {
-        bail!(
+        return Err(DeployError::Sizes(format!(
             "the policy is {obs} -> {act}, the {} plant {} -> {}",
             plant.name(),
             plant.obs_dim(),
             plant.act_dim()
-        );
+        )));
     }
     let hil = HilOptions {
         episodes: options.episodes,
@@ -103,7 +146,7 @@ impl Deployment {
     }
 
     /// Writes what `rlfc hil --json` writes: figures, host episodes, device report.
-    pub fn write_json(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn write_json(&self, path: &Path) -> Result<(), crate::io::FileError> {
         write_json_atomic(
             path,
             &PolicyJson {
@@ -123,7 +166,7 @@ fn policy_runs<const OBS: usize, const ACT: usize>(
     plant: &mut dyn Plant,
     options: &HilOptions,
     native: bool,
-) -> anyhow::Result<(Vec<DirectEpisode>, Option<HilReport>)> {
+) -> Result<(Vec<DirectEpisode>, Option<HilReport>), DeployError> {
     let mut controller = PolicyController::<OBS, ACT>::new(bytes.to_vec())?;
     let host = run_direct(
         plant,
@@ -150,15 +193,15 @@ fn policy_runs_dyn(
     plant: &mut dyn Plant,
     options: &HilOptions,
     native: bool,
-) -> anyhow::Result<(Vec<DirectEpisode>, Option<HilReport>)> {
+) -> Result<(Vec<DirectEpisode>, Option<HilReport>), DeployError> {
     macro_rules! sizes {
         ($(($o:literal, $a:literal)),*) => {
             match (obs, act) {
                 $(($o, $a) => policy_runs::<$o, $a>(bytes, plant, options, native),)*
-                _ => bail!(
+                _ => Err(DeployError::Sizes(format!(
                     "the host reference is built for policies of sizes 2->1, 3->1, 4->1, \
                      8->2, 23->6, 25->6 and 29->6; this one is {obs} -> {act}"
-                ),
+                ))),
             }
         };
     }

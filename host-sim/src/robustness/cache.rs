@@ -36,7 +36,7 @@ pub fn read(path: &Path, episodes: usize) -> Option<Vec<EpisodeEval>> {
 }
 
 /// Keeps `episodes` at `path` (atomically).
-pub fn write(path: &Path, episodes: &[EpisodeEval]) -> anyhow::Result<()> {
+pub fn write(path: &Path, episodes: &[EpisodeEval]) -> Result<(), super::RobustnessError> {
     crate::io::write_json_atomic(path, episodes)?;
     Ok(())
 }

@@ -2,12 +2,12 @@
 //! point, as `rlfc policy eval`) or through the simulated MCU board (sensors, link, one-sample
 //! compute delay and actuators of `rlfc hil`).
 
-use anyhow::{Context, bail};
 use rlfc_firmware_sim::{
     BoardConfig, Device, HilOptions, PolicyController, SimDevice, run_control,
 };
 use serde::{Deserialize, Serialize};
 
+use super::RobustnessError;
 use crate::deploy::LoadedPolicy;
 use crate::plant::EnvPlant;
 use crate::plant::biped::{Biped, BipedOptions};
@@ -52,17 +52,21 @@ pub struct Runner<'a> {
 impl<'a> Runner<'a> {
     /// A runner of `policy` on `board` around the plant `base`; refuses a policy whose sizes
     /// are not the plant's.
-    pub fn new(policy: &'a LoadedPolicy, base: BipedOptions, board: Board) -> anyhow::Result<Self> {
+    pub fn new(
+        policy: &'a LoadedPolicy,
+        base: BipedOptions,
+        board: Board,
+    ) -> Result<Self, RobustnessError> {
         let spec = Biped::new(base)?.spec().clone();
         if policy.observations() != spec.obs_dim() || policy.actions() != spec.act_dim() {
-            bail!(
+            return Err(RobustnessError::Sizes(format!(
                 "the policy maps {} observations to {} actions; the biped has {} and {} \
                  (--no-contact-flags drops the 2 contact flags)",
                 policy.observations(),
                 policy.actions(),
                 spec.obs_dim(),
                 spec.act_dim()
-            );
+            )));
         }
         let device = match board {
             Board::Host => None,
@@ -81,7 +85,7 @@ impl<'a> Runner<'a> {
         &mut self,
         variation: &[(Axis, f32)],
         starts: &[u64],
-    ) -> anyhow::Result<Vec<EpisodeEval>> {
+    ) -> Result<Vec<EpisodeEval>, RobustnessError> {
         let mut biped = Biped::new(self.base)?;
         biped.vary(variation)?;
         match self.board {
@@ -90,7 +94,11 @@ impl<'a> Runner<'a> {
         }
     }
 
-    fn on_host(&self, biped: &mut Biped, starts: &[u64]) -> anyhow::Result<Vec<EpisodeEval>> {
+    fn on_host(
+        &self,
+        biped: &mut Biped,
+        starts: &[u64],
+    ) -> Result<Vec<EpisodeEval>, RobustnessError> {
         let mut runner = self.policy.runner()?;
         let spec = biped.spec().clone();
         let mut obs = vec![0.0; spec.obs_dim()];
@@ -121,11 +129,14 @@ impl<'a> Runner<'a> {
         Ok(out)
     }
 
-    fn on_board(&mut self, biped: Biped, starts: &[u64]) -> anyhow::Result<Vec<EpisodeEval>> {
-        let device = self
-            .device
-            .as_deref_mut()
-            .context("the simulated board was not built")?;
+    fn on_board(
+        &mut self,
+        biped: Biped,
+        starts: &[u64],
+    ) -> Result<Vec<EpisodeEval>, RobustnessError> {
+        let device = self.device.as_deref_mut().ok_or(RobustnessError::Internal(
+            "the simulated board was not built",
+        ))?;
         let mut plant = EnvPlant::new(StartSeeds {
             env: biped,
             seeds: starts.to_vec(),
@@ -159,8 +170,10 @@ impl<'a> Runner<'a> {
 
 /// The simulated board running `policy`, at the sizes of rlfc's bipeds (25 or 23
 /// observations, 6 actions).
-fn sim_device(policy: &LoadedPolicy) -> anyhow::Result<Box<dyn Device>> {
-    fn build<const OBS: usize, const ACT: usize>(bytes: &[u8]) -> anyhow::Result<Box<dyn Device>> {
+fn sim_device(policy: &LoadedPolicy) -> Result<Box<dyn Device>, RobustnessError> {
+    fn build<const OBS: usize, const ACT: usize>(
+        bytes: &[u8],
+    ) -> Result<Box<dyn Device>, RobustnessError> {
         let controller = PolicyController::<OBS, ACT>::new(bytes.to_vec())?;
         let fixed = controller.fixed_point();
         Ok(Box::new(SimDevice::control(controller, fixed, 0)))
@@ -168,7 +181,9 @@ fn sim_device(policy: &LoadedPolicy) -> anyhow::Result<Box<dyn Device>> {
     match (policy.observations(), policy.actions()) {
         (25, 6) => build::<25, 6>(policy.bytes()),
         (23, 6) => build::<23, 6>(policy.bytes()),
-        (o, a) => bail!("the simulated board runs biped policies (25 or 23 -> 6), not {o} -> {a}"),
+        (o, a) => Err(RobustnessError::Sizes(format!(
+            "the simulated board runs biped policies (25 or 23 -> 6), not {o} -> {a}"
+        ))),
     }
 }
 

@@ -26,7 +26,6 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::deploy::LoadedPolicy;
@@ -38,6 +37,78 @@ use crate::train;
 pub use episodes::{Board, Runner};
 pub use plan::{Group, PairSweep, Plan, Point, Sweep};
 pub use stats::{Margin, Rate, Side};
+
+/// Why a robustness study could not run or be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RobustnessError {
+    /// No policy file was given.
+    #[error("give at least one --policy FILE")]
+    NoPolicy,
+    /// Two policies share a label.
+    #[error("two policies are labelled `{0}`: name them with --policy LABEL=FILE")]
+    DuplicateLabel(String),
+    /// The study was asked to start every episode from the rest pose.
+    #[error("a robustness study needs distinct initial states: drop --rest-start")]
+    RestStart,
+    /// No sweep, pair or grid was asked for.
+    #[error("nothing to sweep: choose --axes, --pairs or --grid")]
+    NothingToSweep,
+    /// An option outside its allowed range.
+    #[error(transparent)]
+    Option(#[from] crate::bounds::OptionError),
+    /// The plan is unusable.
+    #[error(transparent)]
+    Plan(#[from] plan::PlanError),
+    /// A plant could not be built or refused a call; `what` names it.
+    #[error("{what}: {error}")]
+    Plant {
+        /// Which plant (`the base plant`, `the nominal biped`, ...).
+        what: &'static str,
+        /// Its error.
+        error: crate::plant::EnvError,
+    },
+    /// The plant refused a call.
+    #[error(transparent)]
+    Env(#[from] crate::plant::EnvError),
+    /// A policy file could not be loaded.
+    #[error("loading {}: {error}", .path.display())]
+    Load {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        error: crate::deploy::PolicyBuildError,
+    },
+    /// A policy refused to run.
+    #[error(transparent)]
+    Policy(#[from] crate::deploy::PolicyBuildError),
+    /// A policy's sizes are not the plant's or the board's.
+    #[error("{0}")]
+    Sizes(String),
+    /// The simulated board refused the policy.
+    #[error(transparent)]
+    Controller(#[from] rlfc_firmware_sim::PolicyControllerError),
+    /// The HIL session on the simulated board failed.
+    #[error(transparent)]
+    Hil(#[from] rlfc_firmware_sim::HilError),
+    /// A point's episodes failed: `label` names the policy and the point.
+    #[error("{label}: {error}")]
+    Point {
+        /// `POLICY at POINT`.
+        label: String,
+        /// Why.
+        error: Box<RobustnessError>,
+    },
+    /// A worker thread panicked, or a point was left without a result.
+    #[error("{0}")]
+    Internal(&'static str),
+    /// A file could not be written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
 
 /// One policy file under test.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,16 +149,13 @@ pub const MAX_JOBS: usize = 256;
 impl Study {
     /// Checks the request before any work: policies present and distinctly labelled, episode
     /// and thread counts in range, the plan (see [`Plan::check`]), the base plant.
-    pub fn validate(&self) -> anyhow::Result<()> {
+    pub fn validate(&self) -> Result<(), RobustnessError> {
         if self.policies.is_empty() {
-            bail!("give at least one --policy FILE");
+            return Err(RobustnessError::NoPolicy);
         }
         for (i, p) in self.policies.iter().enumerate() {
             if self.policies[..i].iter().any(|q| q.label == p.label) {
-                bail!(
-                    "two policies are labelled `{}`: name them with --policy LABEL=FILE",
-                    p.label
-                );
+                return Err(RobustnessError::DuplicateLabel(p.label.clone()));
             }
         }
         crate::bounds::capped(
@@ -99,12 +167,15 @@ impl Study {
         )?;
         crate::bounds::count("--jobs", self.jobs, 1, MAX_JOBS)?;
         if !self.base.randomize_reset {
-            bail!("a robustness study needs distinct initial states: drop --rest-start");
+            return Err(RobustnessError::RestStart);
         }
-        Biped::new(self.base).context("the base plant")?;
+        Biped::new(self.base).map_err(|error| RobustnessError::Plant {
+            what: "the base plant",
+            error,
+        })?;
         self.plan.check(&self.base)?;
         if self.plan.points(&self.base).is_empty() {
-            bail!("nothing to sweep: choose --axes, --pairs or --grid");
+            return Err(RobustnessError::NothingToSweep);
         }
         Ok(())
     }
@@ -112,8 +183,12 @@ impl Study {
     /// The reset seeds of every point's episodes: the first `episodes` evaluation seeds
     /// (`rlfc eval`'s) with a distinct initial state ([`train::distinct_eval_seeds`] on the
     /// nominal biped; the reset's draw depends on the seed alone, not on the plant's options).
-    pub fn starts(&self) -> anyhow::Result<Vec<u64>> {
-        let mut nominal = Biped::new(BipedOptions::default()).context("the nominal biped")?;
+    pub fn starts(&self) -> Result<Vec<u64>, RobustnessError> {
+        let mut nominal =
+            Biped::new(BipedOptions::default()).map_err(|error| RobustnessError::Plant {
+                what: "the nominal biped",
+                error,
+            })?;
         Ok(train::distinct_eval_seeds(&mut nominal, self.episodes)?.seeds)
     }
 }
@@ -197,16 +272,19 @@ pub struct Outcome {
 /// Runs the study and writes its report; `progress` counts episodes. One function for the
 /// worker threads and the shared queue of points they take from, whose lifetimes are bound
 /// together by the thread scope.
-pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
+pub fn run(study: &Study, progress: Progress) -> Result<Outcome, RobustnessError> {
     study.validate()?;
     let t0 = Instant::now();
     let policies = study
         .policies
         .iter()
         .map(|p| {
-            crate::deploy::load(&p.path).with_context(|| format!("loading {}", p.path.display()))
+            crate::deploy::load(&p.path).map_err(|error| RobustnessError::Load {
+                path: p.path.clone(),
+                error,
+            })
         })
-        .collect::<anyhow::Result<Vec<LoadedPolicy>>>()?;
+        .collect::<Result<Vec<LoadedPolicy>, _>>()?;
     // Every runner is built once up front, so that a policy that does not fit the plant is
     // refused before any episode.
     for p in &policies {
@@ -224,8 +302,10 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
         .map(|i| plants.iter().position(|o| *o == plants[i]).unwrap_or(i))
         .collect();
     let unique: Vec<usize> = (0..points.len()).filter(|&i| first[i] == i).collect();
-    std::fs::create_dir_all(&study.out)
-        .with_context(|| format!("creating {}", study.out.display()))?;
+    std::fs::create_dir_all(&study.out).map_err(|error| crate::io::FileError::Io {
+        what: format!("creating {}", study.out.display()),
+        error,
+    })?;
     // Points an earlier invocation with this --out measured are read back.
     let mut cached = Vec::new();
     let mut jobs = Vec::new();
@@ -243,7 +323,7 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
     let mut progress = progress;
     progress.set_length((jobs.len() * seeds.len()) as u64);
     let done = Mutex::new((0u64, progress));
-    let results: Mutex<Vec<Option<anyhow::Result<PointResult>>>> =
+    let results: Mutex<Vec<Option<Result<PointResult, RobustnessError>>>> =
         Mutex::new((0..jobs.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
         for _ in 0..study.jobs.min(jobs.len()) {
@@ -261,8 +341,13 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
                                 cache::write(key, &episodes)?;
                                 Ok(summarize(p, point, episodes))
                             })
-                            .with_context(|| {
-                                format!("{} at {}", study.policies[p].label, points[point].label())
+                            .map_err(|error| RobustnessError::Point {
+                                label: format!(
+                                    "{} at {}",
+                                    study.policies[p].label,
+                                    points[point].label()
+                                ),
+                                error: Box::new(error),
                             });
                     if let Ok(mut d) = done.lock() {
                         d.0 += seeds.len() as u64;
@@ -281,10 +366,10 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
     }
     let measured = results
         .into_inner()
-        .map_err(|_| anyhow::anyhow!("a worker thread panicked"))?
+        .map_err(|_| RobustnessError::Internal("a worker thread panicked"))?
         .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(anyhow::anyhow!("a point was not evaluated"))))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .map(|r| r.unwrap_or(Err(RobustnessError::Internal("a point was not evaluated"))))
+        .collect::<Result<Vec<_>, _>>()?;
     let cached_plants = cached.len();
     let measured: Vec<PointResult> = measured.into_iter().chain(cached).collect();
     let mut results = Vec::with_capacity(policies.len() * points.len());
@@ -293,7 +378,7 @@ pub fn run(study: &Study, progress: Progress) -> anyhow::Result<Outcome> {
             let r = measured
                 .iter()
                 .find(|r| r.policy == p && r.point == f)
-                .context("a point was not evaluated")?;
+                .ok_or(RobustnessError::Internal("a point was not evaluated"))?;
             results.push(PointResult {
                 point: i,
                 ..r.clone()
@@ -320,13 +405,13 @@ fn evaluate<'a>(
     study: &Study,
     point: &Point,
     seeds: &[u64],
-) -> anyhow::Result<Vec<EpisodeEval>> {
+) -> Result<Vec<EpisodeEval>, RobustnessError> {
     if runner.is_none() {
         *runner = Some(Runner::new(policy, study.base, study.board)?);
     }
     runner
         .as_mut()
-        .context("runner")?
+        .ok_or(RobustnessError::Internal("runner"))?
         .run(&point.variation, seeds)
 }
 

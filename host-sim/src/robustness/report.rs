@@ -258,7 +258,7 @@ fn side_name(axis: Axis, side: Side) -> &'static str {
 }
 
 /// Writes every file of the study into its output directory.
-pub fn write(outcome: &Outcome) -> anyhow::Result<()> {
+pub fn write(outcome: &Outcome) -> Result<(), super::RobustnessError> {
     let out = &outcome.study.out;
     let analysis = outcome.analysis();
     crate::io::write_atomic(&out.join("points.csv"), points_csv(outcome).as_bytes())?;
@@ -373,7 +373,7 @@ fn axis_title(axis: Axis) -> String {
     format!("{axis} ({})", axis.unit())
 }
 
-fn figures(outcome: &Outcome) -> anyhow::Result<Figures> {
+fn figures(outcome: &Outcome) -> Result<Figures, super::RobustnessError> {
     let study = &outcome.study;
     let out = &study.out;
     let mut panels = Vec::new();

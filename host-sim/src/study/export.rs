@@ -8,7 +8,6 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
 use super::eval::{CheckpointEval, evaluate_episodes};
@@ -66,7 +65,10 @@ fn best<'a>(
 }
 
 /// Exports the best checkpoint of every algorithm into `OUT/policies/`.
-pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<Vec<Exported>> {
+pub fn export_best(
+    config: &Task13Config,
+    runs: &[RunRecord],
+) -> Result<Vec<Exported>, super::StudyError> {
     let mut out = Vec::new();
     for &algorithm in &config.algorithms {
         let Some((run, eval)) = best(runs.iter().filter(|r| r.algorithm == algorithm)) else {
@@ -74,10 +76,16 @@ pub fn export_best(config: &Task13Config, runs: &[RunRecord]) -> anyhow::Result<
         };
         let ckpt = run.files(&config.out).checkpoint(eval.episode);
         let actor_path = ckpt.join("actor.json");
-        let text = std::fs::read_to_string(&actor_path)
-            .with_context(|| format!("reading {}", actor_path.display()))?;
-        let actor: ActorFile = serde_json::from_str(&text)
-            .with_context(|| format!("decoding {}", actor_path.display()))?;
+        let text =
+            std::fs::read_to_string(&actor_path).map_err(|error| crate::io::FileError::Io {
+                what: format!("reading {}", actor_path.display()),
+                error,
+            })?;
+        let actor: ActorFile =
+            serde_json::from_str(&text).map_err(|error| super::StudyError::Json {
+                path: actor_path.clone(),
+                error,
+            })?;
         let name = format!("biped {} {}", algo_name(algorithm), config.preset.name());
         let mut env = make(PlantKind::Biped)?;
         let desc = actor.to_policy_desc(ActorMetadata {

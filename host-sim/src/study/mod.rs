@@ -30,7 +30,6 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
 use indicatif::MultiProgress;
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +43,72 @@ use crate::progress::Progress;
 use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
 
 use eval::{CheckpointEval, evaluate_episodes};
+
+/// Why a study could not run, merge or be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StudyError {
+    /// The request is unusable (the message says why and what to do).
+    #[error("{0}")]
+    Invalid(String),
+    /// An option outside its allowed range.
+    #[error(transparent)]
+    Option(#[from] OptionError),
+    /// Training failed.
+    #[error(transparent)]
+    Train(#[from] crate::train::TrainError),
+    /// A run file is unusable.
+    #[error(transparent)]
+    Checkpoint(#[from] crate::train::CheckpointError),
+    /// The plant could not be built.
+    #[error(transparent)]
+    Make(#[from] crate::plant::MakeError),
+    /// The plant refused a call.
+    #[error(transparent)]
+    Env(#[from] crate::plant::EnvError),
+    /// A policy file could not be built, quantized or run.
+    #[error(transparent)]
+    Policy(#[from] crate::deploy::PolicyBuildError),
+    /// The robustness study of the exported policies failed.
+    #[error(transparent)]
+    Robustness(#[from] crate::robustness::RobustnessError),
+    /// A file could not be read or written.
+    #[error(transparent)]
+    File(#[from] crate::io::FileError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// A JSON file does not decode.
+    #[error("decoding {}: {error}", .path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        error: serde_json::Error,
+    },
+    /// One run of the study failed.
+    #[error("run {label}: {error}")]
+    Run {
+        /// The run, e.g. `td3-seed1`.
+        label: String,
+        /// Why.
+        error: Box<StudyError>,
+    },
+    /// A worker thread panicked.
+    #[error("a training thread panicked")]
+    Panicked,
+}
+
+impl StudyError {
+    /// `error` as the failure of the run `label`.
+    fn in_run(label: impl Into<String>) -> impl FnOnce(StudyError) -> StudyError {
+        let label = label.into();
+        move |error| StudyError::Run {
+            label,
+            error: Box::new(error),
+        }
+    }
+}
 
 /// The option sets Task 13 offers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -279,17 +344,17 @@ impl Task13Config {
     }
 
     /// The run named `label` (`<algo>-seed<N>`, [`run_label`]), if it is one of the study's.
-    pub fn find_run(&self, label: &str) -> anyhow::Result<(Algorithm, u64)> {
+    pub fn find_run(&self, label: &str) -> Result<(Algorithm, u64), StudyError> {
         let runs = self.runs();
         runs.iter()
             .copied()
             .find(|&(a, s)| run_label(a, s) == label)
-            .with_context(|| {
+            .ok_or_else(|| {
                 let names: Vec<String> = runs.iter().map(|&(a, s)| run_label(a, s)).collect();
-                format!(
+                StudyError::Invalid(format!(
                     "--run {label}: not a run of this study; its runs are {}",
                     names.join(", ")
-                )
+                ))
             })
     }
 
@@ -395,18 +460,20 @@ pub fn run(
     config: &Task13Config,
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<Task13Outcome> {
+) -> Result<Task13Outcome, StudyError> {
     config.validate()?;
     let t0 = Instant::now();
-    std::fs::create_dir_all(&config.out)
-        .with_context(|| format!("creating {}", config.out.display()))?;
+    std::fs::create_dir_all(&config.out).map_err(|error| crate::io::FileError::Io {
+        what: format!("creating {}", config.out.display()),
+        error,
+    })?;
     let checkpoints = config.checkpoint_list();
     let jobs = config.runs();
     let workers = config.jobs.clamp(1, jobs.len());
 
     // Train (and evaluate) every run; a worker takes the next job when it is free.
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, anyhow::Result<RunRecord>)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<(usize, Result<RunRecord, StudyError>)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|| {
@@ -418,7 +485,7 @@ pub fn run(
                     let result =
                         train_and_evaluate(config, &checkpoints, algorithm, seed, multi, quiet)
                             .map(|(record, _)| record)
-                            .with_context(|| format!("run {}", run_label(algorithm, seed)));
+                            .map_err(StudyError::in_run(run_label(algorithm, seed)));
                     if let Ok(mut r) = results.lock() {
                         r.push((i, result));
                     }
@@ -426,9 +493,7 @@ pub fn run(
             });
         }
     });
-    let mut results = results
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a training thread panicked"))?;
+    let mut results = results.into_inner().map_err(|_| StudyError::Panicked)?;
     results.sort_by_key(|(i, _)| *i);
     let mut runs = Vec::with_capacity(results.len());
     for (_, r) in results {
@@ -467,7 +532,7 @@ fn robustness_of(
     exports: &[export::Exported],
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<crate::robustness::Outcome> {
+) -> Result<crate::robustness::Outcome, StudyError> {
     use crate::robustness::{self, Board, Plan, PolicyEntry, Study, plan};
     let study = Study {
         policies: exports
@@ -497,7 +562,7 @@ fn robustness_of(
     } else {
         Progress::in_multi(multi, "robustness", 0, "episodes")
     };
-    robustness::run(&study, progress)
+    Ok(robustness::run(&study, progress)?)
 }
 
 /// One run of a study trained and evaluated by [`run_one`].
@@ -518,7 +583,7 @@ pub fn run_one(
     label: &str,
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<RunOutcome> {
+) -> Result<RunOutcome, StudyError> {
     config.validate()?;
     let (algorithm, seed) = config.find_run(label)?;
     let (record, start) = train_and_evaluate(
@@ -529,7 +594,7 @@ pub fn run_one(
         multi,
         quiet,
     )
-    .with_context(|| format!("run {label}"))?;
+    .map_err(StudyError::in_run(label))?;
     Ok(RunOutcome { record, start })
 }
 
@@ -574,7 +639,7 @@ pub fn merge(
     config: &Task13Config,
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<Task13Outcome> {
+) -> Result<Task13Outcome, StudyError> {
     config.validate()?;
     let unfinished = unfinished_runs(config);
     if !unfinished.is_empty() {
@@ -594,7 +659,7 @@ pub fn merge(
             })
             .collect();
         let indices: Vec<String> = unfinished.iter().map(|u| u.index.to_string()).collect();
-        bail!(
+        return Err(StudyError::Invalid(format!(
             "{} of the {} runs in {} {} not finished training: {}. Wait for the tasks, or \
              submit them again (`sbatch --array={} <plan script>`), then merge",
             unfinished.len(),
@@ -603,7 +668,7 @@ pub fn merge(
             if unfinished.len() == 1 { "has" } else { "have" },
             names.join(", "),
             indices.join(",")
-        );
+        )));
     }
     run(config, multi, quiet)
 }
@@ -622,7 +687,7 @@ fn train_and_evaluate(
     seed: u64,
     multi: &MultiProgress,
     quiet: bool,
-) -> anyhow::Result<(RunRecord, Option<Start>)> {
+) -> Result<(RunRecord, Option<Start>), StudyError> {
     let label = run_label(algorithm, seed);
     let dir = config.out.join(run_dir(&label));
     let files = RunFiles { dir: dir.clone() };
@@ -645,12 +710,12 @@ fn train_and_evaluate(
         && let Some(saved) = read_json::<RunConfig>(&files.options())
         && saved.randomize != run_config.randomize
     {
-        bail!(
+        return Err(StudyError::Invalid(format!(
             "{} was trained with --randomize `{}`, not `{}`: choose another --out",
             dir.display(),
             saved.randomize,
             run_config.randomize
-        );
+        )));
     }
     let trained_now = done.is_none();
     let mut how = None;
@@ -731,15 +796,15 @@ pub fn read_stats(
     out: &Path,
     run: &RunRecord,
     last_checkpoint: usize,
-) -> anyhow::Result<Vec<train::EpisodeStats>> {
+) -> Result<Vec<train::EpisodeStats>, StudyError> {
     let path = run.files(out).episodes_csv();
     let mut stats = train::read_episode_log(&path)?;
     if stats.len() < last_checkpoint {
-        bail!(
+        return Err(StudyError::Invalid(format!(
             "{} has {} episodes, the study's last checkpoint is {last_checkpoint}",
             path.display(),
             stats.len()
-        );
+        )));
     }
     stats.truncate(last_checkpoint);
     Ok(stats)

@@ -14,7 +14,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use super::StudyError;
 use rand::RngExt;
 use rand_core::SeedableRng;
 
@@ -93,11 +93,13 @@ impl Plan {
         script: &Path,
         quiet: bool,
         rate: Rate,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, StudyError> {
         Self::check(config, program, workdir, script)?;
         let s = rate.seconds_per_step();
         if !(s.is_finite() && s > 0.0) {
-            bail!("--seconds-per-step must be a positive number of seconds, got {s}");
+            return Err(StudyError::Invalid(format!(
+                "--seconds-per-step must be a positive number of seconds, got {s}"
+            )));
         }
         let env = make(PlantKind::Biped)?;
         Ok(Self {
@@ -117,14 +119,14 @@ impl Plan {
         program: &Path,
         workdir: &Path,
         script: &Path,
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), StudyError> {
         config.validate()?;
         if !program.is_absolute() || !workdir.is_absolute() {
-            bail!(
+            return Err(StudyError::Invalid(format!(
                 "the plan needs absolute paths for the rlfc binary ({}) and the working directory ({})",
                 program.display(),
                 workdir.display()
-            );
+            )));
         }
         for (what, path) in [
             ("the rlfc binary", program),
@@ -134,10 +136,10 @@ impl Plan {
         ] {
             let text = path_str(path)?;
             if text.chars().any(|c| c.is_whitespace() || c == '%') {
-                bail!(
+                return Err(StudyError::Invalid(format!(
                     "{what} {text:?} holds a space or '%', which a #SBATCH line or Slurm's log \
                      name pattern would misread: use a path without them"
-                );
+                )));
             }
         }
         Ok(())
@@ -145,7 +147,7 @@ impl Plan {
 
     /// The study's options after `rlfc task13`, every one spelled out, so that each task and the
     /// merge see the same study whatever defaults a later rlfc has.
-    pub fn study_args(&self) -> anyhow::Result<Vec<String>> {
+    pub fn study_args(&self) -> Result<Vec<String>, StudyError> {
         let c = &self.config;
         let join = |v: Vec<String>| v.join(",");
         let mut args = vec![
@@ -162,7 +164,7 @@ impl Plan {
                 c.algorithms
                     .iter()
                     .map(value_name)
-                    .collect::<anyhow::Result<_>>()?,
+                    .collect::<Result<_, _>>()?,
             ),
             "--eval-episodes".into(),
             c.eval_episodes.to_string(),
@@ -189,7 +191,7 @@ impl Plan {
     }
 
     /// `rlfc task13 <study> <extra>` as one shell line.
-    fn command(&self, extra: &[&str]) -> anyhow::Result<String> {
+    fn command(&self, extra: &[&str]) -> Result<String, StudyError> {
         let mut words = vec![path_str(&self.program)?.to_string(), "task13".into()];
         words.extend(self.study_args()?);
         words.extend(extra.iter().map(|s| s.to_string()));
@@ -201,22 +203,22 @@ impl Plan {
     }
 
     /// The command of array task `index`: train and evaluate that one run.
-    pub fn run_command(&self, index: usize) -> anyhow::Result<String> {
+    pub fn run_command(&self, index: usize) -> Result<String, StudyError> {
         let (algorithm, seed) = *self
             .config
             .runs()
             .get(index)
-            .with_context(|| format!("the study has no run {index}"))?;
+            .ok_or_else(|| StudyError::Invalid(format!("the study has no run {index}")))?;
         self.command(&["--run", &run_label(algorithm, seed)])
     }
 
     /// The merge: export and report from the finished runs.
-    pub fn merge_command(&self) -> anyhow::Result<String> {
+    pub fn merge_command(&self) -> Result<String, StudyError> {
         self.command(&["--merge"])
     }
 
     /// The same study on one machine.
-    pub fn study_command(&self) -> anyhow::Result<String> {
+    pub fn study_command(&self) -> Result<String, StudyError> {
         self.command(&[])
     }
 
@@ -238,7 +240,7 @@ impl Plan {
 
     /// The sbatch script: the job array's options, how to submit, resubmit and merge, and one
     /// command per run.
-    pub fn sbatch_script(&self) -> anyhow::Result<String> {
+    pub fn sbatch_script(&self) -> Result<String, StudyError> {
         let c = &self.config;
         let runs = c.runs();
         let last = runs.len() - 1;
@@ -344,9 +346,12 @@ impl Plan {
 
     /// Writes the script to [`Plan::script`] and creates the tasks' log directory
     /// (`OUT/slurm/`: Slurm does not create it).
-    pub fn write(&self) -> anyhow::Result<()> {
+    pub fn write(&self) -> Result<(), StudyError> {
         let logs = self.config.out.join("slurm");
-        std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+        std::fs::create_dir_all(&logs).map_err(|error| crate::io::FileError::Io {
+            what: format!("creating {}", logs.display()),
+            error,
+        })?;
         crate::io::write_atomic(&self.script, self.sbatch_script()?.as_bytes())?;
         Ok(())
     }
@@ -360,7 +365,7 @@ pub fn measure_seconds_per_step(
     config: &Task13Config,
     algorithm: Algorithm,
     steps: usize,
-) -> anyhow::Result<f64> {
+) -> Result<f64, StudyError> {
     config.validate()?;
     let seed = config.seeds.first().copied().unwrap_or(1);
     let options = run_config(
@@ -437,19 +442,19 @@ pub fn shell_word(word: &str) -> String {
 }
 
 /// The command-line spelling of a clap value.
-fn value_name<T: clap::ValueEnum>(value: &T) -> anyhow::Result<String> {
+fn value_name<T: clap::ValueEnum>(value: &T) -> Result<String, StudyError> {
     value
         .to_possible_value()
         .map(|v| v.get_name().to_string())
-        .context("an option value without a command-line name")
+        .ok_or_else(|| StudyError::Invalid("an option value without a command-line name".into()))
 }
 
-fn path_str(path: &Path) -> anyhow::Result<&str> {
-    path.to_str().with_context(|| {
-        format!(
+fn path_str(path: &Path) -> Result<&str, StudyError> {
+    path.to_str().ok_or_else(|| {
+        StudyError::Invalid(format!(
             "{} is not UTF-8, which a script cannot hold",
             path.display()
-        )
+        ))
     })
 }
 

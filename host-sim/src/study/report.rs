@@ -4,10 +4,8 @@
 
 use std::fmt::Write as _;
 
-use anyhow::Context;
-
 use super::eval::WALK_DISTANCE_M;
-use super::{RunRecord, Task13Outcome, algo_name, algo_title, read_stats};
+use super::{RunRecord, StudyError, Task13Outcome, algo_name, algo_title, read_stats};
 use crate::agent::Algorithm;
 use crate::nn::gemm::Precision;
 use crate::plot::{Figure, Panel, Series};
@@ -100,11 +98,13 @@ struct AlgoData<'a> {
 
 /// Writes every report file into the study's output directory; returns the observations
 /// ("What the numbers show"), one statement each.
-pub fn write(outcome: &Task13Outcome) -> anyhow::Result<Vec<String>> {
+pub fn write(outcome: &Task13Outcome) -> Result<Vec<String>, StudyError> {
     let cfg = &outcome.config;
     let out = &cfg.out;
     let checkpoints = cfg.checkpoint_list();
-    let last = *checkpoints.last().context("no checkpoints")?;
+    let last = *checkpoints
+        .last()
+        .ok_or_else(|| StudyError::Invalid("no checkpoints".into()))?;
 
     let mut algos = Vec::new();
     for &algorithm in &cfg.algorithms {
@@ -116,7 +116,7 @@ pub fn write(outcome: &Task13Outcome) -> anyhow::Result<Vec<String>> {
         let stats = runs
             .iter()
             .map(|r| read_stats(out, r, last))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+            .collect::<Result<Vec<_>, _>>()?;
         let average_reward = Curve::of(&stats, |s| s.average_reward);
         let q0 = Curve::of(&stats, |s| s.episode_q0);
         algos.push(AlgoData {
@@ -141,7 +141,7 @@ fn figures(
     outcome: &Task13Outcome,
     algos: &[AlgoData<'_>],
     checkpoints: &[usize],
-) -> anyhow::Result<()> {
+) -> Result<(), StudyError> {
     let cfg = &outcome.config;
     let seeds = cfg.seeds.len();
     let curves = Figure::stacked(vec![
@@ -243,7 +243,7 @@ const UNBOUNDED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
 /// Room above a fraction's 0..1 axis for the legend (two entries).
 const FRACTION_LEGEND_ROOM: f64 = 0.25;
 
-fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<()> {
+fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> Result<(), StudyError> {
     let out = &outcome.config.out;
     let mut ck = String::from(
         "algorithm,seed,episode,mean_return,std_return,mean_distance_m,fall_rate,walk_rate,mean_speed_mps\n",

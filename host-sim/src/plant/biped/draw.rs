@@ -4,7 +4,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::{Context, anyhow};
+use crate::io::FileError;
+use crate::plot::PlotError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
@@ -115,7 +116,7 @@ impl Rollout {
 
     /// Writes one CSV row per frame: time, state, actions, torques, reward, contacts, metrics
     /// and every body's pose (x, z in m, angle in rad, MATLAB sign).
-    pub fn write_csv(&self, path: &Path) -> anyhow::Result<()> {
+    pub fn write_csv(&self, path: &Path) -> Result<(), PlotError> {
         let mut out = String::new();
         let mut header = vec![
             "step",
@@ -197,14 +198,14 @@ impl Rollout {
     /// Writes an animated GIF, one frame per `every` control steps (at `every` x 25 ms per
     /// frame, i.e. real time), `size` pixels, the camera following the torso; time, distance,
     /// reward and return printed on every frame.
-    pub fn write_gif(&self, path: &Path, size: (u32, u32), every: usize) -> anyhow::Result<()> {
+    pub fn write_gif(&self, path: &Path, size: (u32, u32), every: usize) -> Result<(), PlotError> {
         register_fonts();
         let every = every.max(1);
         let delay_ms = (every as f32 * super::SAMPLE_TIME * 1000.0).round() as u32;
         let tmp = temp_sibling(path)?;
         {
             let root = BitMapBackend::gif(&tmp, size, delay_ms)
-                .map_err(|e| anyhow!("creating GIF {}: {e}", tmp.display()))?
+                .map_err(|e| PlotError::Draw(format!("creating GIF {}: {e}", tmp.display())))?
                 .into_drawing_area();
             let indices: Vec<usize> = (0..self.frames.len())
                 .step_by(every)
@@ -220,11 +221,21 @@ impl Rollout {
                 root.present().map_err(draw_err)?;
             }
         }
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+        std::fs::rename(&tmp, path).map_err(|error| {
+            PlotError::File(FileError::Io {
+                what: format!("renaming into {}", path.display()),
+                error,
+            })
+        })
     }
 
     /// Writes frame `index` (0 = after the reset) as a PNG still, as it appears in the GIF.
-    pub fn write_still(&self, path: &Path, index: usize, size: (u32, u32)) -> anyhow::Result<()> {
+    pub fn write_still(
+        &self,
+        path: &Path,
+        index: usize,
+        size: (u32, u32),
+    ) -> Result<(), PlotError> {
         register_fonts();
         let index = index.min(self.frames.len() - 1);
         let tmp = temp_sibling(path)?;
@@ -233,7 +244,12 @@ impl Rollout {
             self.draw_frame(&root, index, size)?;
             root.present().map_err(draw_err)?;
         }
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+        std::fs::rename(&tmp, path).map_err(|error| {
+            PlotError::File(FileError::Io {
+                what: format!("renaming into {}", path.display()),
+                error,
+            })
+        })
     }
 
     fn draw_frame<DB: DrawingBackend>(
@@ -241,7 +257,7 @@ impl Rollout {
         root: &DrawingArea<DB, Shift>,
         index: usize,
         size: (u32, u32),
-    ) -> anyhow::Result<()> {
+    ) -> Result<(), PlotError> {
         let frame = &self.frames[index];
         let camera = Camera::following(view_x(&frame.poses), size, 1100.0);
         root.fill(&WHITE).map_err(draw_err)?;
@@ -268,7 +284,7 @@ impl Rollout {
     /// Writes a stick-figure strip PNG: `panels` frames side by side at evenly spaced times
     /// (each centred on the torso, with the ground's distance marks), and below them every
     /// 0.5 s of the episode overlaid at its true position along x.
-    pub fn write_strip(&self, path: &Path, panels: usize) -> anyhow::Result<()> {
+    pub fn write_strip(&self, path: &Path, panels: usize) -> Result<(), PlotError> {
         register_fonts();
         let panels = panels.max(1);
         let (panel_w, panel_h, overlay_h) = (260_u32, 340_u32, 340_u32);
@@ -339,7 +355,12 @@ impl Rollout {
             draw_text(&bottom, &text, (8, 6), 15)?;
             root.present().map_err(draw_err)?;
         }
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming into {}", path.display()))
+        std::fs::rename(&tmp, path).map_err(|error| {
+            PlotError::File(FileError::Io {
+                what: format!("renaming into {}", path.display()),
+                error,
+            })
+        })
     }
 }
 
@@ -417,15 +438,15 @@ impl Camera {
     }
 }
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing failed: {e:?}")
+fn draw_err<E: std::fmt::Debug>(e: E) -> PlotError {
+    PlotError::Draw(format!("drawing failed: {e:?}"))
 }
 
 fn draw_ground<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     camera: &Camera,
     slope: f32,
-) -> anyhow::Result<()> {
+) -> Result<(), PlotError> {
     let (x0, x1) = camera.x_range();
     let t = slope.tan();
     let bottom = -10.0;
@@ -491,7 +512,7 @@ fn draw_robot<DB: DrawingBackend>(
     camera: &Camera,
     poses: &Poses,
     alpha: f32,
-) -> anyhow::Result<()> {
+) -> Result<(), PlotError> {
     let fade = |c: RGBColor| {
         let mix = |v: u8| (255.0 - alpha * (255.0 - v as f32)).round() as u8;
         RGBColor(mix(c.0), mix(c.1), mix(c.2))
@@ -552,7 +573,7 @@ fn draw_text<DB: DrawingBackend>(
     lines: &[String],
     (x, y): (i32, i32),
     size: u32,
-) -> anyhow::Result<()> {
+) -> Result<(), PlotError> {
     let font = ("sans-serif", size).into_font().color(&BLACK);
     for (k, line) in lines.iter().enumerate() {
         area.draw(&Text::new(
@@ -566,12 +587,15 @@ fn draw_text<DB: DrawingBackend>(
 }
 
 /// A hidden temporary file beside `path` (same directory, so the final rename is atomic).
-fn temp_sibling(path: &Path) -> anyhow::Result<std::path::PathBuf> {
+fn temp_sibling(path: &Path) -> Result<std::path::PathBuf, PlotError> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(|error| FileError::Io {
+        what: format!("creating {}", dir.display()),
+        error,
+    })?;
     let name = path
         .file_name()
         .and_then(|s| s.to_str())
