@@ -66,8 +66,51 @@ pub const fn reduce_multiplier(multiplier: i32) -> i32 {
 /// rounding `(r + 1) >> 1` (half up). `shift` is clamped to `[-31, 14]`; the product saturates
 /// and the result saturates to i32 (CMSIS-NN leaves both overflows undefined; the decoder's
 /// bounds make them impossible for a valid file).
+///
+/// For `shift` in `[-17, -1]` (where the quantizer puts every channel of the int16 formats) and
+/// `multiplier >= 0` it computes the same value in 32-bit multiplies ([`requantize_q32`]).
 #[inline]
 pub fn requantize_s64(val: i64, multiplier: i32, shift: i32) -> i32 {
+    match q32_multiplier(multiplier, shift) {
+        Some(q32) => requantize_q32(val, q32),
+        None => requantize_s64_wide(val, multiplier, shift),
+    }
+}
+
+/// The multiplier of [`requantize_q32`] for a channel: with `k = 15 - shift` (the total right
+/// shift of [`requantize_s64`]), `m15 * 2^(32 - k)`, which fits 31 bits for `k` in `[16, 32]`,
+/// i.e. `shift` in `[-17, -1]`; `None` for other shifts or a negative multiplier.
+#[inline(always)]
+pub const fn q32_multiplier(multiplier: i32, shift: i32) -> Option<u32> {
+    if multiplier >= 0 && -17 <= shift && shift <= -1 {
+        Some((reduce_multiplier(multiplier) as u32) << (shift + 17))
+    } else {
+        None
+    }
+}
+
+/// `clamp(floor((val * q32 + 2^31) / 2^32))` to i32, from 32 x 32-bit products: `val = hi *
+/// 2^32 + lo` with `lo` unsigned, so the quotient is `hi * q32 + floor((lo * q32 + 2^31) /
+/// 2^32)` (exact: the first term is a multiple of 2^32 before the division). With `q32 =
+/// m15 * 2^(32 - k)` that is `floor((val * m15 + 2^(k - 1)) / 2^k)`, [`requantize_s64`]'s
+/// value, for every `val` (the products fit i64 for any i64 `val` and `q32 < 2^31`).
+#[inline(always)]
+pub fn requantize_q32(val: i64, q32: u32) -> i32 {
+    let low = (u64::from(val as u32) * u64::from(q32) + (1 << 31)) >> 32;
+    let high = i64::from((val >> 32) as i32) * i64::from(q32);
+    let r = high + low as i64;
+    if r as i32 as i64 == r {
+        r as i32
+    } else if r < 0 {
+        i32::MIN
+    } else {
+        i32::MAX
+    }
+}
+
+/// [`requantize_s64`] for any shift, in 64-bit arithmetic.
+#[inline]
+fn requantize_s64_wide(val: i64, multiplier: i32, shift: i32) -> i32 {
     let m15 = i64::from(reduce_multiplier(multiplier));
     let right = (14 - shift.clamp(MIN_SHIFT_S64, MAX_SHIFT_S64)) as u32;
     let r = if val.unsigned_abs() < 1 << 47 {
@@ -216,38 +259,56 @@ impl<'a> DenseInt16<'a> {
         }
     }
 
-    /// Every output channel's requantized accumulator, two channels per pass over `x` (the
-    /// panel's rows 0-1, then 2-3; a pair past the last output is skipped).
-    #[inline]
-    fn channels_into(&self, x: &[i16], out: impl FnMut(usize, i32)) {
+    /// `y[o] = act(requantize_s64(acc[o], multiplier[o], shift[o]))` for every output channel
+    /// `o` that `y` has, two channels per pass over `x` (the panel's rows 0-1,
+    /// then 2-3).
+    #[inline(always)]
+    fn channels_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
         match self.weights {
-            Weights::I8(panels) => self.pairs(panels, x, rlfc_dsp::dot_i8_i64, out),
-            Weights::I16(panels) => self.pairs(panels, x, rlfc_dsp::dot_i16, out),
+            Weights::I8(panels) => self.pairs(panels, x, rlfc_dsp::dot_i8_i64, y, act),
+            Weights::I16(panels) => self.pairs(panels, x, rlfc_dsp::dot_i16, y, act),
         }
     }
 
+    /// The panels whose four rows are all outputs, then the last panel's rows that are.
     #[inline(always)]
-    fn pairs<G>(
+    fn pairs<G, T>(
         &self,
         panels: &[G],
         x: &[i16],
         dot: impl Fn(&[G], &[i16], usize, &mut [i64; 2]),
-        mut out: impl FnMut(usize, i32),
+        y: &mut [T],
+        act: impl Fn(i32) -> T,
     ) {
         let groups = self.width().panels(self.desc).groups().max(1);
-        let outputs = self.desc.outputs as usize;
-        for (p, panel) in panels.chunks_exact(groups).enumerate() {
+        let n = y.len().min(self.desc.outputs as usize);
+        let Some(y) = y.get_mut(..n) else { return };
+        let (whole, rest) = y.as_chunks_mut::<PANEL_ROWS>();
+        let (bias, _) = self.bias.as_chunks::<PANEL_ROWS>();
+        let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
+        let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
+        let channels = bias.iter().zip(multiplier).zip(shift);
+        let mut panels = panels.chunks_exact(groups);
+        for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {
             for half in 0..PANEL_ROWS / 2 {
-                let first = p * PANEL_ROWS + 2 * half;
-                if first >= outputs {
-                    break;
-                }
-                let mut acc = [bias_of(self.bias, first), bias_of(self.bias, first + 1)];
+                let r = 2 * half;
+                let mut acc = [b[r], b[r + 1]];
                 dot(panel, x, half, &mut acc);
-                for (o, acc) in (first..outputs.min(first + 2)).zip(acc) {
-                    let (m, s) = (bias_of(self.multiplier, o), bias_of(self.shift, o));
-                    out(o, requantize_s64(acc, m, s));
-                }
+                y[r] = act(requantize_s64(acc[0], m[r], s[r]));
+                y[r + 1] = act(requantize_s64(acc[1], m[r + 1], s[r + 1]));
+            }
+        }
+        // The last panel's rows past the outputs are zero padding.
+        let (Some(panel), first) = (panels.next(), PANEL_ROWS * whole.len()) else {
+            return;
+        };
+        for (half, y) in rest.chunks_mut(2).enumerate() {
+            let o = first + 2 * half;
+            let mut acc = [bias_of(self.bias, o), bias_of(self.bias, o + 1)];
+            dot(panel, x, half, &mut acc);
+            for (k, (y, acc)) in y.iter_mut().zip(acc).enumerate() {
+                let (m, s) = (bias_of(self.multiplier, o + k), bias_of(self.shift, o + k));
+                *y = act(requantize_s64(acc, m, s));
             }
         }
     }
@@ -353,16 +414,11 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     /// Identity: `clamp(v, -32767, 32767)`; ReLU: `clamp(v, 0, 32767)`; tanh:
     /// `tanh_q12_to_q15(v)` (Q0.15).
     fn forward(&self, x: &[i16], y: &mut [i16]) {
-        let activation = self.desc.activation;
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => tanh_q12_to_q15(v),
-                    Activation::Relu => v.clamp(0, 32767) as i16,
-                    Activation::Identity => v.clamp(-32767, 32767) as i16,
-                };
-            }
-        });
+        match self.desc.activation {
+            Activation::Tanh => self.channels_into(x, y, tanh_q12_to_q15),
+            Activation::Relu => self.channels_into(x, y, |v| v.clamp(0, 32767) as i16),
+            Activation::Identity => self.channels_into(x, y, |v| v.clamp(-32767, 32767) as i16),
+        }
     }
 
     /// The last layer: int16 input to f32 output.
@@ -371,16 +427,13 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     /// `max(v, 0) * output_scale` (`v` converted to f32 with one rounding).
     fn forward_output(&self, x: &[i16], y: &mut [f32]) {
         let scale = self.quant.output_scale;
-        let activation = self.desc.activation;
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
-                    Activation::Identity => v as f32 * scale,
-                    Activation::Relu => v.max(0) as f32 * scale,
-                };
+        match self.desc.activation {
+            Activation::Tanh => {
+                self.channels_into(x, y, |v| f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE)
             }
-        });
+            Activation::Identity => self.channels_into(x, y, |v| v as f32 * scale),
+            Activation::Relu => self.channels_into(x, y, |v| v.max(0) as f32 * scale),
+        }
     }
 
     fn v1_weight_bytes(desc: LayerDesc, format: NumberFormat) -> usize {
@@ -451,6 +504,53 @@ mod tests {
                 "{val} {m} {s}"
             );
         }
+    }
+
+    #[test]
+    fn the_32_bit_requantization_gives_the_64_bit_bits_for_every_shift_it_takes() {
+        let mut state = 0x2545_F491_4F6C_DD1D_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let edges = [
+            i64::MIN,
+            i64::MIN + 1,
+            -(1 << 47),
+            -1,
+            0,
+            1,
+            (1 << 47) - 1,
+            i64::MAX,
+        ];
+        for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
+            for round in 0..20_000 {
+                let r = next();
+                // Multipliers over the whole range, the reduction's edge included.
+                let m = match round % 4 {
+                    0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
+                    1 => (r >> 40) as i32 & 0x7FFF,
+                    _ => (r >> 33) as i32,
+                };
+                // Accumulators of every magnitude: 0 to 63 significant bits.
+                let val = match round % 64 {
+                    k @ 0..8 => edges[k as usize],
+                    k => (next() as i64) >> (k - 1),
+                };
+                let Some(q32) = q32_multiplier(m, shift) else {
+                    assert!(!(-17..=-1).contains(&shift), "{shift}");
+                    continue;
+                };
+                assert_eq!(
+                    requantize_q32(val, q32),
+                    requantize_s64_wide(val, m, shift),
+                    "{val} {m} {shift}"
+                );
+            }
+        }
+        assert_eq!(q32_multiplier(-1, -8), None);
     }
 
     #[test]
