@@ -23,47 +23,58 @@ pub fn dot_f32(panel: &[GroupF32], x: &[f32], acc: &mut [f32; 4]) {
     *acc = [a0, a1, a2, a3];
 }
 
+/// The inputs `first .. first + N` of `x`, 0 past its end.
+#[inline(always)]
+fn inputs<const N: usize>(x: &[i16], first: usize) -> [i32; N] {
+    core::array::from_fn(|j| input(x, first + j))
+}
+
 /// See [`crate::dot_i16`].
 #[inline]
 pub fn dot_i16(panel: &[GroupI16], x: &[i16], half: usize, acc: &mut [i64; 2]) {
     let rows = 2 * (half & 1);
     for (g, group) in panel.iter().enumerate() {
-        let (x0, x1) = (input(x, 2 * g), input(x, 2 * g + 1));
-        for (k, a) in acc.iter_mut().enumerate() {
-            let [w0, w1] = group[rows + k];
+        let [x0, x1] = inputs(x, 2 * g);
+        for (a, &[w0, w1]) in acc.iter_mut().zip(group.iter().skip(rows)) {
             // Each product fits i32 (at most 2^30), their sum i64.
             *a += i64::from(i32::from(w0) * x0) + i64::from(i32::from(w1) * x1);
         }
     }
 }
 
-/// The four products of an int8 group's row with its inputs, summed (at most 4 * 2^22 in
-/// magnitude: i32).
+/// The four products of an int8 group's row with its inputs (`x` in the stored order), summed
+/// (at most 4 * 2^22 in magnitude: i32).
 #[inline(always)]
-fn group_sum(w: [i8; 4], x: &[i16], g: usize) -> i32 {
-    w.iter()
-        .zip(INT8_ORDER)
-        .map(|(&w, j)| i32::from(w) * input(x, 4 * g + j))
-        .sum()
+fn group_sum(w: [i8; 4], x: [i32; 4]) -> i32 {
+    w.iter().zip(x).map(|(&w, x)| i32::from(w) * x).sum()
+}
+
+/// Group `g`'s four inputs in the order of its stored weights.
+#[inline(always)]
+fn group_inputs(x: &[i16], g: usize) -> [i32; 4] {
+    let x: [i32; 4] = inputs(x, 4 * g);
+    INT8_ORDER.map(|j| x[j])
 }
 
 /// See [`crate::dot_i8_i32`].
-#[inline]
+#[inline(always)]
 pub fn dot_i8_i32(panel: &[GroupI8], x: &[i16], acc: &mut [i32; 4]) {
     for (g, group) in panel.iter().enumerate() {
+        let x = group_inputs(x, g);
         for (a, &w) in acc.iter_mut().zip(group) {
-            *a = a.wrapping_add(group_sum(w, x, g));
+            *a = a.wrapping_add(group_sum(w, x));
         }
     }
 }
 
 /// See [`crate::dot_i8_i64`].
-#[inline]
+#[inline(always)]
 pub fn dot_i8_i64(panel: &[GroupI8], x: &[i16], half: usize, acc: &mut [i64; 2]) {
     let rows = 2 * (half & 1);
     for (g, group) in panel.iter().enumerate() {
-        for (k, a) in acc.iter_mut().enumerate() {
-            *a += i64::from(group_sum(group[rows + k], x, g));
+        let x = group_inputs(x, g);
+        for (a, &w) in acc.iter_mut().zip(group.iter().skip(rows)) {
+            *a += i64::from(group_sum(w, x));
         }
     }
 }

@@ -67,44 +67,74 @@ pub const fn reduce_multiplier(multiplier: i32) -> i32 {
 /// and the result saturates to i32 (CMSIS-NN leaves both overflows undefined; the decoder's
 /// bounds make them impossible for a valid file).
 ///
-/// For `shift` in `[-17, -1]` (where the quantizer puts every channel of the int16 formats) and
-/// `multiplier >= 0` it computes the same value in 32-bit multiplies ([`requantize_q32`]).
+/// For a negative `shift` (where the quantizer puts every channel of the int16 formats),
+/// `multiplier >= 0` and `val` in `[-2^48, 2^48)` (where the 64-bit product cannot overflow)
+/// it computes the same value in 32 x 32-bit multiplies
+/// ([`requantize_q32`]).
 #[inline]
 pub fn requantize_s64(val: i64, multiplier: i32, shift: i32) -> i32 {
-    match q32_multiplier(multiplier, shift) {
-        Some(q32) => requantize_q32(val, q32),
-        None => requantize_s64_wide(val, multiplier, shift),
+    match Q32::new(multiplier, shift) {
+        Some(q) if (-(1 << 16)..1 << 16).contains(&((val >> 32) as i32)) => requantize_q32(val, q),
+        _ => requantize_s64_wide(val, multiplier, shift),
     }
 }
 
-/// The multiplier of [`requantize_q32`] for a channel: with `k = 15 - shift` (the total right
-/// shift of [`requantize_s64`]), `m15 * 2^(32 - k)`, which fits 31 bits for `k` in `[16, 32]`,
-/// i.e. `shift` in `[-17, -1]`; `None` for other shifts or a negative multiplier.
-#[inline(always)]
-pub const fn q32_multiplier(multiplier: i32, shift: i32) -> Option<u32> {
-    if multiplier >= 0 && -17 <= shift && shift <= -1 {
-        Some((reduce_multiplier(multiplier) as u32) << (shift + 17))
-    } else {
-        None
+/// One channel's requantization as [`requantize_q32`] computes it: with `k = 15 - shift` the
+/// total right shift of [`requantize_s64`] (`floor((val * m15 + 2^(k - 1)) / 2^k)`),
+///
+/// - `k` in `[16, 32]`: `multiplier = m15 * 2^(32 - k)` (below 2^31), `low_round = 2^31`,
+///   `round = 0`, `shift = 0`: the value is `floor((val * multiplier + 2^31) / 2^32)`;
+/// - `k` in `[33, 46]`: `multiplier = m15`, `low_round = 0`, `round = 2^(k - 33)`, `shift = k -
+///   32`: the value is `floor((floor(val * m15 / 2^32) + round) / 2^shift)` (`2^(k - 1)` is a
+///   multiple of 2^32 there, and nested floor divisions are one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Q32 {
+    multiplier: u32,
+    low_round: u32,
+    round: i32,
+    shift: u32,
+}
+
+impl Q32 {
+    /// The form for `multiplier >= 0` and `shift` in `[-31, -1]`; `None` otherwise.
+    #[inline(always)]
+    pub const fn new(multiplier: i32, shift: i32) -> Option<Self> {
+        if multiplier < 0 || shift < MIN_SHIFT_S64 || shift > -1 {
+            return None;
+        }
+        let m15 = reduce_multiplier(multiplier) as u32;
+        let k = (15 - shift) as u32;
+        Some(if k <= 32 {
+            Self {
+                multiplier: m15 << (32 - k),
+                low_round: 1 << 31,
+                round: 0,
+                shift: 0,
+            }
+        } else {
+            Self {
+                multiplier: m15,
+                low_round: 0,
+                round: 1 << (k - 33),
+                shift: k - 32,
+            }
+        })
     }
 }
 
-/// `clamp(floor((val * q32 + 2^31) / 2^32))` to i32, from 32 x 32-bit products: `val = hi *
-/// 2^32 + lo` with `lo` unsigned, so the quotient is `hi * q32 + floor((lo * q32 + 2^31) /
-/// 2^32)` (exact: the first term is a multiple of 2^32 before the division). With `q32 =
-/// m15 * 2^(32 - k)` that is `floor((val * m15 + 2^(k - 1)) / 2^k)`, [`requantize_s64`]'s
-/// value, for every `val` (the products fit i64 for any i64 `val` and `q32 < 2^31`).
+/// [`requantize_s64`]'s value for `val` in `[-2^48, 2^48)`, from 32 x 32-bit products: `val = hi * 2^32 +
+/// lo` with `lo` unsigned, so `floor((val * q + c) / 2^32) = hi * q + floor((lo * q + c) /
+/// 2^32)` for `c < 2^32` (the first term is a multiple of 2^32 before the division); then the
+/// rounding and the shift of [`Q32`], and saturation to i32.
 #[inline(always)]
-pub fn requantize_q32(val: i64, q32: u32) -> i32 {
-    let low = (u64::from(val as u32) * u64::from(q32) + (1 << 31)) >> 32;
-    let high = i64::from((val >> 32) as i32) * i64::from(q32);
-    let r = high + low as i64;
+pub fn requantize_q32(val: i64, q: Q32) -> i32 {
+    let low = (u64::from(val as u32) * u64::from(q.multiplier) + u64::from(q.low_round)) >> 32;
+    let high = i64::from((val >> 32) as i32) * i64::from(q.multiplier as i32);
+    let r = high + low as i64 + i64::from(q.round);
     if r as i32 as i64 == r {
-        r as i32
-    } else if r < 0 {
-        i32::MIN
+        (r as i32) >> q.shift
     } else {
-        i32::MAX
+        (r >> q.shift).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
     }
 }
 
@@ -515,17 +545,13 @@ mod tests {
             state ^= state << 17;
             state
         };
-        let edges = [
-            i64::MIN,
-            i64::MIN + 1,
-            -(1 << 47),
-            -1,
-            0,
-            1,
-            (1 << 47) - 1,
-            i64::MAX,
-        ];
+        let bound = 1i64 << 48;
+        let edges = [-bound, -(1 << 41), -1, 0, 1, 1 << 41, bound - 1];
         for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
+            let Some(_) = Q32::new(1 << 30, shift) else {
+                assert!(shift >= 0, "{shift}");
+                continue;
+            };
             for round in 0..20_000 {
                 let r = next();
                 // Multipliers over the whole range, the reduction's edge included.
@@ -534,23 +560,22 @@ mod tests {
                     1 => (r >> 40) as i32 & 0x7FFF,
                     _ => (r >> 33) as i32,
                 };
-                // Accumulators of every magnitude: 0 to 63 significant bits.
-                let val = match round % 64 {
-                    k @ 0..8 => edges[k as usize],
-                    k => (next() as i64) >> (k - 1),
+                // Accumulators of every magnitude below 2^48: 0 to 48 significant bits.
+                let val = match round % 56 {
+                    k @ 0..7 => edges[k as usize],
+                    k => (next() as i64) >> (k + 8),
                 };
-                let Some(q32) = q32_multiplier(m, shift) else {
-                    assert!(!(-17..=-1).contains(&shift), "{shift}");
-                    continue;
-                };
+                let q = Q32::new(m, shift).expect("a non-negative multiplier");
                 assert_eq!(
-                    requantize_q32(val, q32),
+                    requantize_q32(val, q),
                     requantize_s64_wide(val, m, shift),
                     "{val} {m} {shift}"
                 );
+                assert_eq!(requantize_s64(val, m, shift), requantize_q32(val, q));
             }
         }
-        assert_eq!(q32_multiplier(-1, -8), None);
+        assert_eq!(Q32::new(-1, -8), None);
+        assert_eq!(Q32::new(1, 0), None);
     }
 
     #[test]

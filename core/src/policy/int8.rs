@@ -147,24 +147,39 @@ impl<'a> DenseInt8<'a> {
         }
     }
 
-    /// Every output channel's requantized accumulator, four channels per pass over `x`.
-    #[inline]
-    fn channels_into(&self, x: &[i16], mut out: impl FnMut(usize, i32)) {
+    /// `y[o] = act(requantize(acc[o], multiplier[o], shift[o]))` for every output channel `o`
+    /// that `y` has, four channels per pass over `x`: the panels whose four rows are all
+    /// outputs, then the last panel's rows that are.
+    #[inline(always)]
+    fn channels_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
         let groups = Self::panels(self.desc).groups().max(1);
-        for (p, panel) in self.panels.chunks_exact(groups).enumerate() {
-            let mut acc: [i32; PANEL_ROWS] =
-                core::array::from_fn(|r| bias_of(self.bias, p * PANEL_ROWS + r));
+        let n = y.len().min(self.desc.outputs as usize);
+        let Some(y) = y.get_mut(..n) else { return };
+        let (whole, rest) = y.as_chunks_mut::<PANEL_ROWS>();
+        let (bias, _) = self.bias.as_chunks::<PANEL_ROWS>();
+        let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
+        let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
+        let channels = bias.iter().zip(multiplier).zip(shift);
+        let mut panels = self.panels.chunks_exact(groups);
+        for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {
+            let mut acc = *b;
             rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
-            for (r, acc) in acc.into_iter().enumerate() {
-                let o = p * PANEL_ROWS + r;
-                if o >= self.desc.outputs as usize {
-                    break;
-                }
-                out(
-                    o,
-                    requantize(acc, bias_of(self.multiplier, o), bias_of(self.shift, o)),
-                );
+            for r in 0..PANEL_ROWS {
+                y[r] = act(requantize(acc[r], m[r], s[r]));
             }
+        }
+        // The last panel's rows past the outputs are zero padding.
+        let (Some(panel), first) = (panels.next(), PANEL_ROWS * whole.len()) else {
+            return;
+        };
+        let mut acc: [i32; PANEL_ROWS] = core::array::from_fn(|r| bias_of(self.bias, first + r));
+        rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
+        for (r, (y, acc)) in rest.iter_mut().zip(acc).enumerate() {
+            let (m, s) = (
+                bias_of(self.multiplier, first + r),
+                bias_of(self.shift, first + r),
+            );
+            *y = act(requantize(acc, m, s));
         }
     }
 }
@@ -250,22 +265,19 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
     /// tanh: `tanh_q12_to_q15(v) / 2^8` rounded, i.e. int8 with scale 2^-7, zero point 0.
     fn forward(&self, x: &[i16], y: &mut [i16]) {
         let zero = self.quant.output_zero_point;
-        let activation = self.desc.activation;
-        let low = match activation {
-            Activation::Relu => zero.clamp(-128, 127),
-            _ => -128,
-        };
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => {
-                        let t = i32::from(tanh_q12_to_q15(v));
-                        divide_by_power_of_two(t, 8).clamp(-128, 127) as i16
-                    }
-                    _ => v.saturating_add(zero).clamp(low, 127) as i16,
-                };
+        match self.desc.activation {
+            Activation::Tanh => self.channels_into(x, y, |v| {
+                let t = i32::from(tanh_q12_to_q15(v));
+                divide_by_power_of_two(t, 8).clamp(-128, 127) as i16
+            }),
+            Activation::Relu => {
+                let low = zero.clamp(-128, 127);
+                self.channels_into(x, y, |v| v.saturating_add(zero).clamp(low, 127) as i16)
             }
-        });
+            Activation::Identity => {
+                self.channels_into(x, y, |v| v.saturating_add(zero).clamp(-128, 127) as i16)
+            }
+        }
     }
 
     /// The last layer: int8 input to f32 output.
@@ -274,16 +286,15 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
     /// ReLU: `clamp(v, 0, 32767) * output_scale`.
     fn forward_output(&self, x: &[i16], y: &mut [f32]) {
         let scale = self.quant.output_scale;
-        let activation = self.desc.activation;
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
-                    Activation::Identity => v.clamp(-32768, 32767) as f32 * scale,
-                    Activation::Relu => v.clamp(0, 32767) as f32 * scale,
-                };
+        match self.desc.activation {
+            Activation::Tanh => {
+                self.channels_into(x, y, |v| f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE)
             }
-        });
+            Activation::Identity => {
+                self.channels_into(x, y, |v| v.clamp(-32768, 32767) as f32 * scale)
+            }
+            Activation::Relu => self.channels_into(x, y, |v| v.clamp(0, 32767) as f32 * scale),
+        }
     }
 
     fn v1_weight_bytes(desc: LayerDesc, _: NumberFormat) -> usize {
