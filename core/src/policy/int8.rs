@@ -45,8 +45,15 @@ pub const MAX_BIAS: i32 = 1 << 30;
 /// (saturating, where CMSIS leaves overflow undefined), step 2 is the rounding doubling high
 /// multiply `(x * M + 2^30) >> 31`, step 3 divides by `2^max(-shift, 0)` rounding half away
 /// from zero.
+///
+/// A shift in `[-31, 0]` (a rescaling ratio below 1, the usual case) takes a path without the
+/// left shift and its saturation: the same steps with `x = val`.
 #[inline]
 pub fn requantize(val: i32, multiplier: i32, shift: i32) -> i32 {
+    if (-31..=0).contains(&shift) {
+        let high = ((i64::from(val) * i64::from(multiplier) + (1 << 30)) >> 31) as i32;
+        return divide_by_power_of_two(high, shift.unsigned_abs());
+    }
     let shift = shift.clamp(-31, 30);
     let left = shift.max(0) as u32;
     let right = (-shift).max(0) as u32;
@@ -281,7 +288,10 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
             }),
             Activation::Relu => {
                 let low = zero.clamp(-128, 127);
-                self.channels_into(x, y, |v| v.saturating_add(zero).clamp(low, 127) as i16)
+                // `max(clamp(v, -128, 127), low) = clamp(v, low, 127)` for `low` in [-128, 127].
+                self.channels_into(x, y, |v| {
+                    v.saturating_add(zero).clamp(-128, 127).max(low) as i16
+                })
             }
             Activation::Identity => {
                 self.channels_into(x, y, |v| v.saturating_add(zero).clamp(-128, 127) as i16)
