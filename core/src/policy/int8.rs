@@ -28,8 +28,8 @@ use rlfc_dsp::{GroupI8, INT8_ORDER};
 use super::error::{PolicyError, QuantFault, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
-    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, Split, bias_of, channels,
-    positive_finite, push_padding, push_part, push_values, round_to_i32, typed,
+    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, Short, bias_of, channels,
+    positive_finite, push_padding, push_part, push_values, round_to_i32, typed, whole_blocks,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
 
@@ -167,15 +167,12 @@ impl<'a> DenseInt8<'a> {
         let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
         let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
         let channels = bias.iter().zip(multiplier).zip(shift);
-        let x = Split::new(x);
+        let mut buf = Short::new();
+        let x = whole_blocks(x, &mut buf);
         let mut panels = self.panels.chunks_exact(groups);
         for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {
             let mut acc = *b;
-            let ((head, x_head), tail) = x.parts(panel, 4);
-            rlfc_dsp::dot_i8_i32(head, x_head, &mut acc);
-            if let Some((rest, x_tail)) = tail {
-                rlfc_dsp::dot_i8_i32(rest, x_tail, &mut acc);
-            }
+            rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
             for r in 0..PANEL_ROWS {
                 y[r] = act(requantize(acc[r], m[r], s[r]));
             }
@@ -185,11 +182,7 @@ impl<'a> DenseInt8<'a> {
             return;
         };
         let mut acc: [i32; PANEL_ROWS] = core::array::from_fn(|r| bias_of(self.bias, first + r));
-        let ((head, x_head), tail) = x.parts(panel, 4);
-        rlfc_dsp::dot_i8_i32(head, x_head, &mut acc);
-        if let Some((rest, x_tail)) = tail {
-            rlfc_dsp::dot_i8_i32(rest, x_tail, &mut acc);
-        }
+        rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
         for (r, (y, acc)) in rest.iter_mut().zip(acc).enumerate() {
             let (m, s) = (
                 bias_of(self.multiplier, first + r),

@@ -387,52 +387,34 @@ pub(crate) fn typed<T: bytemuck::Pod>(part: &[u8]) -> Option<&[T]> {
     bytemuck::try_cast_slice(part).ok()
 }
 
-/// A layer's input codes as the kernels take them: the whole blocks of four in place, and the
-/// last partial block (if any) copied and completed with zeros, 8-byte aligned. The kernels run
-/// their asm on whole blocks only, so without the copy every panel would add its last inputs
-/// in portable code; with it each panel takes the tail as one more whole block, and the zeros
-/// meet the panel's zero padding (an input past the end reads 0 in either case).
-pub(crate) struct Split<'x> {
-    /// The inputs that fill whole blocks.
-    pub head: &'x [i16],
-    /// The inputs after them and zeros; `None` if the head is all of them.
-    pub tail: Option<Tail>,
+/// Most codes of an input that [`whole_blocks`] copies.
+pub(crate) const SHORT: usize = 64;
+
+/// [`SHORT`] codes, 8-byte aligned (the kernels load input pairs with `LDRD`).
+#[repr(C, align(8))]
+pub(crate) struct Short(pub [i16; SHORT]);
+
+impl Short {
+    pub const fn new() -> Self {
+        Self([0; SHORT])
+    }
 }
 
-/// Four codes, 8-byte aligned (the kernels load input pairs with `LDRD`).
-#[repr(C, align(8))]
-pub(crate) struct Tail(pub [i16; 4]);
-
-impl<'x> Split<'x> {
-    /// `x` split after its last whole block of four.
-    #[inline(always)]
-    pub fn new(x: &'x [i16]) -> Self {
-        let (head, rest) = x.split_at(x.len() / 4 * 4);
-        let tail = (!rest.is_empty()).then(|| {
-            let mut tail = Tail([0; 4]);
-            for (t, &v) in tail.0.iter_mut().zip(rest) {
-                *t = v;
-            }
-            tail
-        });
-        Self { head, tail }
+/// `x` as the kernels take it: the kernels run their asm on whole blocks of four inputs only,
+/// so an input that ends in a partial block would have every panel add its last inputs in
+/// portable code. An input of at most [`SHORT`] codes that does (the first layer's
+/// observation) is copied into `buf` with zeros up to a whole block; the zeros meet the panels'
+/// zero padding, as an input past the end reads 0 anyway. Others are returned as they are.
+#[inline(always)]
+pub(crate) fn whole_blocks<'b>(x: &'b [i16], buf: &'b mut Short) -> &'b [i16] {
+    let n = x.len().next_multiple_of(4);
+    if n == x.len() || n > SHORT {
+        return x;
     }
-
-    /// A panel's groups for the head's inputs and the rest of them with the tail (`None`
-    /// without a tail), `per_group` inputs to a group.
-    #[inline(always)]
-    #[allow(clippy::type_complexity)]
-    pub fn parts<'p, G>(
-        &self,
-        panel: &'p [G],
-        per_group: usize,
-    ) -> ((&'p [G], &'x [i16]), Option<(&'p [G], &[i16])>) {
-        let (head, rest) = panel.split_at((self.head.len() / per_group).min(panel.len()));
-        (
-            (head, self.head),
-            self.tail.as_ref().map(|t| (rest, &t.0[..])),
-        )
+    for (b, &v) in buf.0.iter_mut().zip(x) {
+        *b = v;
     }
+    buf.0.get(..n).unwrap_or_default()
 }
 
 /// The output `y[o]` of panel `panel`'s row `row`, if the layer has that output.
@@ -526,25 +508,26 @@ mod tests {
     }
 
     #[test]
-    fn an_input_split_at_its_last_whole_block_gives_the_same_sums() {
-        // Three groups of four rows: weights 1..=48, inputs past the end read 0 either way.
-        let panel: std::vec::Vec<rlfc_dsp::GroupI8> = (0..3)
-            .map(|g| core::array::from_fn(|r| core::array::from_fn(|j| (16 * g + 4 * r + j) as i8)))
-            .collect();
-        for n in 0..=12usize {
+    fn an_input_copied_to_whole_blocks_gives_the_same_sums() {
+        for n in (0..=12usize).chain(SHORT - 2..=SHORT + 9) {
+            // Enough groups of four rows for the input, weights of every sign.
+            let panel: std::vec::Vec<rlfc_dsp::GroupI8> = (0..n.div_ceil(4))
+                .map(|g| {
+                    core::array::from_fn(|r| {
+                        core::array::from_fn(|j| ((16 * g + 4 * r + j) as i8).wrapping_sub(64))
+                    })
+                })
+                .collect();
             let x: std::vec::Vec<i16> = (0..n).map(|i| 7 - 3 * i as i16).collect();
-            let mut whole = [5i32; 4];
-            rlfc_dsp::dot_i8_i32(&panel, &x, &mut whole);
-            let split = Split::new(&x);
-            assert_eq!(split.head.len(), n / 4 * 4);
-            assert_eq!(split.tail.is_some(), n % 4 != 0);
-            let mut parts = [5i32; 4];
-            let ((head, x_head), tail) = split.parts(&panel, 4);
-            rlfc_dsp::dot_i8_i32(head, x_head, &mut parts);
-            if let Some((rest, x_tail)) = tail {
-                rlfc_dsp::dot_i8_i32(rest, x_tail, &mut parts);
-            }
-            assert_eq!(parts, whole, "{n} inputs");
+            let mut want = [5i32; 4];
+            rlfc_dsp::dot_i8_i32(&panel, &x, &mut want);
+            let mut buf = Short::new();
+            let padded = whole_blocks(&x, &mut buf);
+            let copied = n % 4 != 0 && n <= SHORT;
+            assert_eq!(padded.len(), if copied { n.next_multiple_of(4) } else { n });
+            let mut got = [5i32; 4];
+            rlfc_dsp::dot_i8_i32(&panel, padded, &mut got);
+            assert_eq!(got, want, "{n} inputs");
         }
     }
 
