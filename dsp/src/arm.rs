@@ -11,9 +11,9 @@ use core::arch::asm;
 
 use super::{GroupF32, GroupI8, GroupI16};
 
-/// The loop over `{n}` blocks, two per pass: first one block on its own if `{n}` is odd, then
-/// pairs of blocks (one loop branch per two blocks). `{n}` must be at least 1; the block's
-/// instructions must leave the flags alone.
+/// The loop over `{n}` blocks, four per pass: first one block on its own if `{n}` is odd, then
+/// two if `{n} / 2` is, then groups of four blocks (one loop branch per four blocks). The
+/// block's instructions must leave the flags alone.
 macro_rules! unrolled {
     ($block:expr) => {
         concat!(
@@ -21,14 +21,21 @@ macro_rules! unrolled {
             "bcc 2f\n",
             $block,
             "2:\n",
-            "cmp {n}, #0\n",
-            "beq 4f\n",
+            "lsrs {n}, {n}, #1\n",
+            "bcc 3f\n",
+            $block,
+            $block,
             "3:\n",
+            "cmp {n}, #0\n",
+            "beq 5f\n",
+            "4:\n",
+            $block,
+            $block,
             $block,
             $block,
             "subs {n}, {n}, #1\n",
-            "bne 3b\n",
-            "4:\n",
+            "bne 4b\n",
+            "5:\n",
         )
     };
 }
@@ -160,7 +167,7 @@ fn rest<T>(s: &[T], n: usize) -> &[T] {
 }
 
 /// f32, blocks of 4 inputs: `VLDM` of the 4 inputs and of the 16 weights (4 inputs x 4 rows),
-/// then per input and row one `VMUL` and one `VADD` (35 instructions per 16 multiply-adds, two
+/// then per input and row one `VMUL` and one `VADD` (34 instructions per 16 multiply-adds, four
 /// blocks to a loop branch).
 ///
 /// rustc does not take the target's `+vfp4d16sp` as the `vfp2` its floating-point register
@@ -198,8 +205,9 @@ pub(crate) fn dot_f32_blocks<'p, 'x>(
 }
 
 /// int16, blocks of 4 inputs (2 groups) for 2 rows: `LDRD` of the 4 inputs, `LDRD` of each
-/// group's 2 rows, one `SMLALD` per row and group (8 instructions per 8 multiply-adds, two
-/// blocks to a loop branch).
+/// group's 2 rows, one `SMLALD` per row and group (7 instructions per 8 multiply-adds, four
+/// blocks to a loop branch); an odd last group first, on its own (`LDR` of its 2 inputs). The
+/// sums are exact, so the order does not change them.
 #[inline]
 pub(crate) fn dot_i16_blocks<'p, 'x>(
     panel: &'p [GroupI16],
@@ -207,23 +215,32 @@ pub(crate) fn dot_i16_blocks<'p, 'x>(
     half: usize,
     acc: &mut [i64; 2],
 ) -> (&'p [GroupI16], &'x [i16]) {
-    let blocks = panel.len().min(x.len() / 2) / 2;
-    if blocks == 0 || !word_aligned(x.as_ptr()) || !word_aligned(panel.as_ptr()) {
+    let groups = panel.len().min(x.len() / 2);
+    if groups == 0 || !word_aligned(x.as_ptr()) || !word_aligned(panel.as_ptr()) {
         return (panel, x);
     }
     let ((mut l0, mut h0), (mut l1, mut h1)) = (halves(acc[0]), halves(acc[1]));
     // Rows 2 * half and 2 * half + 1 are the 8 bytes at 8 * half of each 16-byte group.
     let rows = panel.as_ptr().cast::<u8>().wrapping_add(8 * (half & 1));
-    // SAFETY: `blocks` passes read 8 bytes of `x` and 8 bytes of each of 2 groups per pass,
-    // within both slices (`4 * blocks` inputs, `2 * blocks` groups); both word aligned (checked
-    // above; groups are 16 bytes), as LDRD requires. Writes only the declared registers and
-    // the flags.
+    // SAFETY: with `blocks = groups / 2`, an odd last group reads 4 bytes of `x` at input
+    // `4 * blocks` and 8 bytes of group `2 * blocks`; then `blocks` passes read 8 bytes of `x`
+    // and 8 bytes of each of 2 groups per pass: within both slices (`2 * groups` inputs and
+    // `groups` groups at most); both word aligned (checked above; groups are 16 bytes), as
+    // LDR and LDRD require. Writes only the declared registers and the flags.
     unsafe {
         asm!(
+            "lsrs {n}, {n}, #1",
+            "bcc 7f",
+            "ldr {x01}, [{x}, {n}, lsl #3]",
+            "add {a}, {w}, {n}, lsl #5",
+            "ldrd {a}, {b}, [{a}]",
+            "smlald {l0}, {h0}, {a}, {x01}",
+            "smlald {l1}, {h1}, {b}, {x01}",
+            "7:",
             unrolled!(i16_block!()),
             x = inout(reg) x.as_ptr() => _,
             w = inout(reg) rows => _,
-            n = inout(reg) blocks => _,
+            n = inout(reg) groups => _,
             x01 = out(reg) _,
             x23 = out(reg) _,
             a = out(reg) _,
@@ -236,12 +253,12 @@ pub(crate) fn dot_i16_blocks<'p, 'x>(
         );
     }
     *acc = [join(l0, h0), join(l1, h1)];
-    (rest(panel, 2 * blocks), rest(x, 4 * blocks))
+    (rest(panel, groups), rest(x, 2 * groups))
 }
 
 /// int8 weights with int32 sums, one group (4 inputs) per pass for all 4 rows: `LDRD` of the
-/// inputs, two `LDRD` of the 4 rows' words, per row two `SXTB16` and two `SMLAD` (20
-/// instructions per 16 multiply-adds, two blocks to a loop branch).
+/// inputs, two `LDRD` of the 4 rows' words, per row two `SXTB16` and two `SMLAD` (19
+/// instructions per 16 multiply-adds, four blocks to a loop branch).
 #[inline]
 pub(crate) fn dot_i8_i32_blocks<'p, 'x>(
     panel: &'p [GroupI8],
@@ -279,8 +296,8 @@ pub(crate) fn dot_i8_i32_blocks<'p, 'x>(
 }
 
 /// int8 weights with i64 sums, one group (4 inputs) per pass for 2 rows: `LDRD` of the inputs
-/// and of the 2 rows' words, per row two `SXTB16` and two `SMLALD` (11 instructions per 8
-/// multiply-adds, two blocks to a loop branch).
+/// and of the 2 rows' words, per row two `SXTB16` and two `SMLALD` (10 instructions per 8
+/// multiply-adds, four blocks to a loop branch).
 #[inline]
 pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
     panel: &'p [GroupI8],
