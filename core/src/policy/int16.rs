@@ -459,14 +459,14 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     /// tanh: `tanh_q12_to_q15(v) * 2^-15`; identity: `v * output_scale`; ReLU:
     /// `max(v, 0) * output_scale` (`v` converted to f32 with one rounding).
     fn forward_output(&self, x: &[i16], y: &mut [f32]) {
+        // One copy of the channel loop for every activation: the last layer has few channels.
         let scale = self.quant.output_scale;
-        match self.desc.activation {
-            Activation::Tanh => {
-                self.channels_into(x, y, |v| f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE)
-            }
-            Activation::Identity => self.channels_into(x, y, |v| v as f32 * scale),
-            Activation::Relu => self.channels_into(x, y, |v| v.max(0) as f32 * scale),
-        }
+        let activation = self.desc.activation;
+        self.channels_into(x, y, |v| match activation {
+            Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
+            Activation::Identity => v as f32 * scale,
+            Activation::Relu => v.max(0) as f32 * scale,
+        });
     }
 
     fn v1_weight_bytes(desc: LayerDesc, format: NumberFormat) -> usize {

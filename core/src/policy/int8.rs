@@ -297,16 +297,14 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
     /// tanh: `tanh_q12_to_q15(v) * 2^-15`; identity: `clamp(v, -32768, 32767) * output_scale`;
     /// ReLU: `clamp(v, 0, 32767) * output_scale`.
     fn forward_output(&self, x: &[i16], y: &mut [f32]) {
+        // One copy of the channel loop for every activation: the last layer has few channels.
         let scale = self.quant.output_scale;
-        match self.desc.activation {
-            Activation::Tanh => {
-                self.channels_into(x, y, |v| f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE)
-            }
-            Activation::Identity => {
-                self.channels_into(x, y, |v| v.clamp(-32768, 32767) as f32 * scale)
-            }
-            Activation::Relu => self.channels_into(x, y, |v| v.clamp(0, 32767) as f32 * scale),
-        }
+        let activation = self.desc.activation;
+        self.channels_into(x, y, |v| match activation {
+            Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
+            Activation::Identity => v.clamp(-32768, 32767) as f32 * scale,
+            Activation::Relu => v.clamp(0, 32767) as f32 * scale,
+        });
     }
 
     fn v1_weight_bytes(desc: LayerDesc, _: NumberFormat) -> usize {
