@@ -148,7 +148,7 @@ fn figures(
         Panel {
             title: format!(
                 "AverageReward (window {}), mean +- std over {seeds} seeds, preset {}",
-                250.min(cfg.episodes),
+                super::averaging_window(cfg.episodes),
                 cfg.preset.name()
             ),
             x_label: "episode".into(),
@@ -235,7 +235,8 @@ fn figures(
             ..Panel::default()
         },
     ]);
-    evals.save(&cfg.out.join("checkpoints.png"))
+    evals.save(&cfg.out.join("checkpoints.png"))?;
+    Ok(())
 }
 
 const UNBOUNDED: (f64, f64) = (f64::NEG_INFINITY, f64::INFINITY);
@@ -299,7 +300,8 @@ fn csv_files(outcome: &Task13Outcome, algos: &[AlgoData<'_>]) -> anyhow::Result<
             );
         }
     }
-    crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())
+    crate::io::write_atomic(&out.join("curves.csv"), cv.as_bytes())?;
+    Ok(())
 }
 
 /// How many distinct initial states the evaluation episodes started from.
@@ -349,25 +351,23 @@ fn fmt_pm(values: &[f64], digits: usize) -> String {
 }
 
 /// The robustness section: the exported f32 policies' margins side by side, from the study in
-/// `robustness/`.
-fn robustness_section(r: &crate::robustness::Outcome) -> String {
+/// `robustness/`. `heading` is its Markdown heading marker (`##` in the study's report, `###`
+/// in the homework's) and `dir` the study's folder as the report that embeds it links to it.
+pub fn robustness_section(r: &crate::robustness::Outcome, heading: &str, dir: &str) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "## Robustness of the exported policies\n");
+    let _ = writeln!(md, "{heading} Robustness of the exported policies\n");
     let _ = writeln!(
         md,
         "Each exported f32 policy on variations of the biped, one axis at a time ({} episodes \
          per point from {} distinct initial states; `rlfc robustness`, full report in \
-         [robustness/report.md](robustness/report.md)).\n",
+         [robustness/report.md]({dir}report.md)).\n",
         r.study.episodes, r.starts.distinct
     );
     md.push_str(&crate::robustness::report::margins_markdown(
         r,
         &r.analysis(),
     ));
-    let _ = writeln!(
-        md,
-        "\n![walk rate against each axis](robustness/margins.png)\n"
-    );
+    let _ = writeln!(md, "\n![walk rate against each axis]({dir}margins.png)\n");
     md
 }
 
@@ -395,8 +395,18 @@ fn markdown(
     checkpoints: &[usize],
     notes: &[String],
 ) -> String {
-    let cfg = &outcome.config;
     let mut md = String::new();
+    title_section(&mut md, outcome, checkpoints);
+    training_time(&mut md, outcome);
+    checkpoint_tables(&mut md, algos, checkpoints);
+    observations_section(&mut md, notes);
+    exports_section(&mut md, outcome);
+    md
+}
+
+/// The title, the command and what the study ran.
+fn title_section(md: &mut String, outcome: &Task13Outcome, checkpoints: &[usize]) {
+    let cfg = &outcome.config;
     let _ = writeln!(md, "# Task 13: DDPG vs TD3 on the rlfc walking biped\n");
     let _ = writeln!(md, "Produced by:\n\n```\n{}\n```\n", cfg.command);
     let _ = writeln!(
@@ -422,8 +432,10 @@ fn markdown(
          evaluation episodes with its 95 % confidence interval (Student t), and the walk rate \
          with its 95 % Wilson interval.\n"
     );
+}
 
-    // Training speed.
+/// The training time of every run against MATLAB's.
+fn training_time(md: &mut String, outcome: &Task13Outcome) {
     let _ = writeln!(md, "## Training time\n");
     let _ = writeln!(
         md,
@@ -457,8 +469,10 @@ fn markdown(
          shared the machine's cores with each other and whatever else ran, so these are upper \
          bounds. MATLAB's figures are from its example (4 workers).\n"
     );
+}
 
-    // Checkpoint tables.
+/// The greedy evaluation at each checkpoint, one table per checkpoint.
+fn checkpoint_tables(md: &mut String, algos: &[AlgoData<'_>], checkpoints: &[usize]) {
     let _ = writeln!(md, "## Greedy evaluation at each checkpoint\n");
     for &c in checkpoints {
         let _ = writeln!(md, "### After {c} episodes\n");
@@ -515,16 +529,20 @@ fn markdown(
         "![learning curves](learning_curves.png)\n\n![checkpoints](checkpoints.png)\n"
     );
 
-    matlab_table(&mut md, algos);
+    matlab_table(md, algos);
+}
 
-    // Observations.
+/// What the numbers show.
+fn observations_section(md: &mut String, notes: &[String]) {
     let _ = writeln!(md, "## What the numbers show\n");
     for line in notes {
         let _ = writeln!(md, "- {line}");
     }
     let _ = writeln!(md);
+}
 
-    // Exports.
+/// The exported policies, the robustness section and the data files.
+fn exports_section(md: &mut String, outcome: &Task13Outcome) {
     if !outcome.exports.is_empty() {
         let _ = writeln!(md, "## Exported policies\n");
         let _ = writeln!(
@@ -565,7 +583,7 @@ fn markdown(
         );
     }
     if let Some(r) = &outcome.robustness {
-        md.push_str(&robustness_section(r));
+        md.push_str(&robustness_section(r, "##", "robustness/"));
     }
     let _ = writeln!(
         md,
@@ -573,7 +591,6 @@ fn markdown(
          evaluation episode), `curves.csv` (the plotted curves), `summary.json`, and every run's \
          `runs/<run>/episodes.csv`."
     );
-    md
 }
 
 /// The seed means of AverageReward and EpisodeQ0 beside MATLAB's at the episodes MATLAB
@@ -639,6 +656,15 @@ fn machine() -> String {
     crate::machine::summary()
 }
 
+/// Each seed's mean evaluation return of `d` at checkpoint `c`.
+fn at(d: &AlgoData<'_>, c: usize) -> Vec<f64> {
+    d.runs
+        .iter()
+        .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
+        .map(|e| e.mean_return())
+        .collect()
+}
+
 /// Statements computed from the results; each names the numbers behind it.
 fn observations(
     outcome: &Task13Outcome,
@@ -650,11 +676,26 @@ fn observations(
         [a, b] => [a, b],
         _ => return out,
     };
-    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
+    faster(&mut out, outcome, [a, b], checkpoints);
+    higher(&mut out, outcome, [a, b], checkpoints);
+    steadiness(&mut out, outcome, [a, b], checkpoints);
+    more_training(&mut out, outcome, [a, b], checkpoints);
+    walking_seeds(&mut out, outcome, [a, b], checkpoints);
+    q0_against_return(&mut out, outcome, [a, b], checkpoints);
+    matlab_context(&mut out, outcome, [a, b], checkpoints);
+    out
+}
 
-    // Which learned faster: the first episode at which the seed-mean AverageReward covers half
-    // the way from where both started (after one full averaging window) to the best peak.
-    let window = 250.min(outcome.config.episodes).max(1);
+/// Which learned faster: the first episode at which the seed-mean AverageReward covers half
+/// the way from where both started (after one full averaging window) to the best peak.
+fn faster(
+    out: &mut Vec<String>,
+    outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
+    let window = super::averaging_window(outcome.config.episodes);
     let start_at = |c: &Curve| c.points.get(window - 1).map_or(f64::NAN, |p| p.1);
     let base = start_at(&a.average_reward).min(start_at(&b.average_reward));
     let peak = a.average_reward.max().max(b.average_reward.max());
@@ -683,15 +724,16 @@ fn observations(
             show(fb)
         ));
     }
+}
 
-    // Which ends higher, checkpoint by checkpoint, against the spread over seeds.
-    let at = |d: &AlgoData<'_>, c: usize| -> Vec<f64> {
-        d.runs
-            .iter()
-            .filter_map(|r| r.evals.iter().find(|e| e.episode == c))
-            .map(|e| e.mean_return())
-            .collect()
-    };
+/// Which ends higher, checkpoint by checkpoint, against the spread over seeds.
+fn higher(
+    out: &mut Vec<String>,
+    outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let (mut a_higher, mut ties) = (0, 0);
     let mut clear = 0;
     let mut parts = Vec::new();
@@ -724,8 +766,16 @@ fn observations(
          {b_higher} of {n} checkpoints{tied}{spread}.",
         parts.join(", ")
     ));
+}
 
-    // Steadiness: spread over seeds at the last checkpoint, and the fall from each seed's peak.
+/// Steadiness: spread over seeds at the last checkpoint, and the fall from each seed's peak.
+fn steadiness(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     if let Some(&c) = checkpoints.last() {
         let steadiness = |d: &AlgoData<'_>| -> (f64, f64) {
             let (_, sd) = mean_std(&at(d, c));
@@ -765,8 +815,15 @@ fn observations(
             ));
         }
     }
+}
 
-    // More training: first to last checkpoint.
+/// More training: first to last checkpoint.
+fn more_training(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
     if let (Some(&c0), Some(&c1)) = (checkpoints.first(), checkpoints.last()) {
         for d in [a, b] {
             let (m0, _) = mean_std(&at(d, c0));
@@ -782,8 +839,15 @@ fn observations(
             ));
         }
     }
+}
 
-    // Walking seeds.
+/// Walking seeds.
+fn walking_seeds(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
     for d in [a, b] {
         let walking = d
             .runs
@@ -804,8 +868,15 @@ fn observations(
             100.0 * best
         ));
     }
+}
 
-    // Q0 against the real discounted return of the same episodes.
+/// Q0 against the real discounted return of the same episodes.
+fn q0_against_return(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    _checkpoints: &[usize],
+) {
     for d in [a, b] {
         let mut diffs = Vec::new();
         let mut q0s = Vec::new();
@@ -837,8 +908,16 @@ fn observations(
             algo_title(d.algorithm)
         ));
     }
+}
 
-    // MATLAB's published comparison, for context.
+/// MATLAB's published comparison, for context.
+fn matlab_context(
+    out: &mut Vec<String>,
+    _outcome: &Task13Outcome,
+    [a, b]: [&AlgoData<'_>; 2],
+    checkpoints: &[usize],
+) {
+    let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let last = checkpoints.last().copied().unwrap_or(0);
     let final_avg = |d: &AlgoData<'_>| d.average_reward.last();
     out.push(format!(
@@ -849,7 +928,6 @@ fn observations(
         final_avg(a),
         final_avg(b)
     ));
-    out
 }
 
 #[cfg(test)]

@@ -19,6 +19,8 @@ use rlfc_core::tabular::{
 };
 use serde::Serialize;
 
+use crate::io::FileError;
+
 use super::{
     DpMethod, EpisodeRecord, SimRun, StateComparison, TableKind, compare, episodes_csv,
     method_name, optimal_expected_return, rule_name, simulate, solve, stop_name, train_agent,
@@ -200,7 +202,9 @@ pub fn alternative_options(agent: &AgentOptions) -> AgentOptions {
     }
 }
 
-/// Runs Tasks 1-12 with `options` and checks the result against dynamic programming.
+/// Runs Tasks 1-12 with `options` and checks the result against dynamic programming. One
+/// function in the homework's order: each Task uses what the ones before it built, and the
+/// report's fields are filled as the Tasks produce them.
 pub fn run_homework(options: &HomeworkOptions) -> Result<HomeworkReport, MdpError> {
     let created = HomeworkMdp::new(8, 2, [0.0; 128], [0.0; 128])?;
     let mdp = homework_mdp()?;
@@ -420,6 +424,14 @@ fn matlab_pages(
 /// The report as text, each section labelled with its Task.
 pub fn render_text(r: &HomeworkReport) -> String {
     let mut o = String::new();
+    text_model(&mut o, r);
+    text_training(&mut o, r);
+    text_checks(&mut o, r);
+    o
+}
+
+/// Tasks 1-8 as text: the parameters, the MDP, the environment, the table before training.
+fn text_model(o: &mut String, r: &HomeworkReport) {
     let t1 = &r.task1;
     let _ = writeln!(o, "== Task 1: parameters");
     let _ = writeln!(
@@ -442,9 +454,11 @@ pub fn render_text(r: &HomeworkReport) -> String {
     let zero_r = r.r_created.iter().flatten().flatten().all(|&v| v == 0.0);
     let _ = writeln!(
         o,
-        "MDP.T and MDP.R are 8x8x2 arrays; observation: every entry is 0 (T all zero: {zero_t}, R all zero: {zero_r}). createMDP only sizes the model; transitions and rewards must be filled in."
+        "MDP.T and MDP.R are {n}x{n}x{a} arrays; observation: every entry is 0 (T all zero: {zero_t}, R all zero: {zero_r}). createMDP only sizes the model; transitions and rewards must be filled in.",
+        n = r.states.len(),
+        a = r.actions.len()
     );
-    matlab_pages(&mut o, "T", &r.t_created, &r.states, &r.actions);
+    matlab_pages(o, "T", &r.t_created, &r.states, &r.actions);
     let _ = writeln!(o, "\n== Task 4: terminal states");
     let _ = writeln!(o, "MDP.TerminalStates = [{}]", r.terminal_states.join(" "));
     let _ = writeln!(
@@ -456,8 +470,8 @@ pub fn render_text(r: &HomeworkReport) -> String {
         o,
         "\n== Tasks 5-6: rewards R(:,:,:) = RewardNT, R(:,[s1 s8],:) = RewardT; deterministic moves"
     );
-    matlab_pages(&mut o, "R", &r.r, &r.states, &r.actions);
-    matlab_pages(&mut o, "T", &r.t, &r.states, &r.actions);
+    matlab_pages(o, "R", &r.r, &r.states, &r.actions);
+    matlab_pages(o, "T", &r.t, &r.states, &r.actions);
     let _ = writeln!(
         o,
         "\n== Task 7: env = rlMDPEnv(MDP): {} observations, {} actions, ResetFcn = [] (uniform over non-terminal states)",
@@ -468,7 +482,11 @@ pub fn render_text(r: &HomeworkReport) -> String {
         o,
         "\n== Task 8: qTable = rlTable(stateInfo, actionInfo), before training"
     );
-    table(&mut o, &r.actions, &r.states, &r.q_before);
+    table(o, &r.actions, &r.states, &r.q_before);
+}
+
+/// Tasks 9-12 as text: the agent and training options, the training summary, the greedy rollout.
+fn text_training(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(
         o,
         "\n== Tasks 9-10: critic (rlQValueFunction) and agent options"
@@ -540,8 +558,12 @@ pub fn render_text(r: &HomeworkReport) -> String {
             " (stopped at MaxSteps, no terminal state)"
         }
     );
+}
+
+/// The text's checks: the trained table, dynamic programming beside it, the other update rule.
+fn text_checks(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(o, "\n== Q-table after training (QTable{{1}})");
-    table(&mut o, &r.actions, &r.states, &r.q_after);
+    table(o, &r.actions, &r.states, &r.q_after);
     let _ = writeln!(
         o,
         "\n== Check against dynamic programming (value iteration, same discount)"
@@ -601,8 +623,7 @@ pub fn render_text(r: &HomeworkReport) -> String {
         alt.sim.cumulative_reward
     );
     let _ = writeln!(o, "  Q-table after training:");
-    table(&mut o, &r.actions, &r.states, &alt.q_after);
-    o
+    table(o, &r.actions, &r.states, &alt.q_after);
 }
 
 /// `s5 -left-> s4 -left-> s3`: a rollout on one line.
@@ -625,20 +646,25 @@ pub fn trajectory_line(sim: &SimRun) -> String {
 /// folder [`write_outputs`] writes).
 pub fn render_markdown(r: &HomeworkReport) -> String {
     let mut o = String::new();
+    markdown_model(&mut o, r);
+    markdown_agent(&mut o, r);
+    markdown_checks(&mut o, r);
+    o
+}
+
+/// A Q-table as a Markdown table, one row per state.
+fn q_table(o: &mut String, r: &HomeworkReport, q: &[Vec<f32>]) {
+    let _ = writeln!(o, "| state | {} |", r.actions.join(" | "));
+    let _ = writeln!(o, "|---|{}", "---:|".repeat(r.actions.len()));
+    for (name, row) in r.states.iter().zip(q) {
+        let row = row.iter().map(|&v| number(v)).collect::<Vec<_>>();
+        let _ = writeln!(o, "| {name} | {} |", row.join(" | "));
+    }
+}
+
+/// Tasks 1-7 in Markdown: the parameters, the MDP and its environment.
+fn markdown_model(o: &mut String, r: &HomeworkReport) {
     let t1 = &r.task1;
-    let fmt_row = |row: &[f32]| {
-        row.iter()
-            .map(|&v| number(v))
-            .collect::<Vec<_>>()
-            .join(" | ")
-    };
-    let q_table = |o: &mut String, q: &[Vec<f32>]| {
-        let _ = writeln!(o, "| state | {} |", r.actions.join(" | "));
-        let _ = writeln!(o, "|---|{}", "---:|".repeat(r.actions.len()));
-        for (name, row) in r.states.iter().zip(q) {
-            let _ = writeln!(o, "| {name} | {} |", fmt_row(row));
-        }
-    };
     let _ = writeln!(o, "## Finite MDP and Q-learning (Tasks 1-12)\n");
     let _ = writeln!(
         o,
@@ -688,6 +714,10 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         r.actions.len(),
         r.non_terminal_states.join(", ")
     );
+}
+
+/// Tasks 8-11 in Markdown: the table, the critic, the agent and the training.
+fn markdown_agent(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(o, "### Tasks 8-10: the table, the critic and the agent\n");
     let before_zero = r.q_before.iter().flatten().all(|&v| v == 0.0);
     let _ = writeln!(
@@ -730,6 +760,10 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         o,
         "![Episode reward and average reward per episode](learning-curve.png)\n"
     );
+}
+
+/// Task 12 in Markdown, with the check against dynamic programming and the other update rule.
+fn markdown_checks(o: &mut String, r: &HomeworkReport) {
     let _ = writeln!(
         o,
         "### Task 12: simulation and the check against dynamic programming\n"
@@ -746,7 +780,7 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
             .map_or("n/a".into(), |c| format!("{}", c.v_star))
     );
     let _ = writeln!(o, "Q-table after training:\n");
-    q_table(&mut o, &r.q_after);
+    q_table(o, r, &r.q_after);
     let _ = writeln!(
         o,
         "\nAgainst value iteration (`Q*` with the same discount):\n"
@@ -799,8 +833,7 @@ pub fn render_markdown(r: &HomeworkReport) -> String {
         trajectory_line(&alt.sim),
         alt.sim.cumulative_reward
     );
-    q_table(&mut o, &alt.q_after);
-    o
+    q_table(o, r, &alt.q_after);
 }
 
 impl HomeworkReport {
@@ -850,9 +883,11 @@ pub const OUTPUT_FILES: [&str; 6] = [
 /// whole [`HomeworkReport`]), `report.txt` ([`render_text`]) and `report.md`
 /// ([`render_markdown`]). Every file is written atomically. Returns the paths, in
 /// [`OUTPUT_FILES`] order.
-pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> Result<Vec<PathBuf>, HomeworkError> {
+    std::fs::create_dir_all(dir).map_err(|error| FileError::Io {
+        what: format!("cannot create {}", dir.display()),
+        error,
+    })?;
     let [curve, csv, alt_csv, json, text, markdown] = OUTPUT_FILES.map(|f| dir.join(f));
     learning_curve(report).save(&curve)?;
     crate::io::write_atomic(&csv, episodes_csv(&report.episodes).as_bytes())?;
@@ -864,6 +899,21 @@ pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> anyhow::Result<Vec<
     crate::io::write_atomic(&text, render_text(report).as_bytes())?;
     crate::io::write_atomic(&markdown, render_markdown(report).as_bytes())?;
     Ok(vec![curve, csv, alt_csv, json, text, markdown])
+}
+
+/// Why the homework's Tasks 1-12 could not run or be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HomeworkError {
+    /// The core refused the homework's MDP, agent or options.
+    #[error("homework MDP: {0}")]
+    Mdp(#[from] MdpError),
+    /// A file could not be written.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// The learning curve could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
 }
 
 /// What a caller of [`run_homework_to_dir`] needs without parsing the files.
@@ -968,17 +1018,17 @@ impl HomeworkSummary {
 /// a second in a release build.
 ///
 /// ```no_run
-/// use rlfc_host_sim::mdp::homework::{HomeworkOptions, run_homework_to_dir};
+/// use rlfc_host_sim::tabular::homework::{HomeworkOptions, run_homework_to_dir};
 /// let summary = run_homework_to_dir(&HomeworkOptions::default(), "out/mdp".as_ref())?;
 /// println!("Task 12 cumulative reward: {}", summary.sim_cumulative_reward);
 /// // include summary.markdown in the report
-/// # anyhow::Ok(())
+/// # Ok::<(), rlfc_host_sim::tabular::homework::HomeworkError>(())
 /// ```
 pub fn run_homework_to_dir(
     options: &HomeworkOptions,
     dir: &Path,
-) -> anyhow::Result<HomeworkSummary> {
-    let report = run_homework(options).map_err(|e| anyhow::anyhow!("homework MDP: {e}"))?;
+) -> Result<HomeworkSummary, HomeworkError> {
+    let report = run_homework(options)?;
     let files = write_outputs(&report, dir)?;
     Ok(HomeworkSummary::new(&report, files))
 }
