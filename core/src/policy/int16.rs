@@ -32,8 +32,9 @@ use rlfc_dsp::{GroupI8, GroupI16, INT8_ORDER};
 use super::error::{PolicyError, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
-    Block, ChannelBounds, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, bias_of,
-    channels, check_symmetric, push_padding, push_part, push_values, round_to_i32, typed,
+    Block, ChannelBounds, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, Short,
+    bias_of, channels, check_symmetric, push_padding, push_part, push_values, round_to_i32, typed,
+    whole_blocks,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
 
@@ -66,8 +67,81 @@ pub const fn reduce_multiplier(multiplier: i32) -> i32 {
 /// rounding `(r + 1) >> 1` (half up). `shift` is clamped to `[-31, 14]`; the product saturates
 /// and the result saturates to i32 (CMSIS-NN leaves both overflows undefined; the decoder's
 /// bounds make them impossible for a valid file).
+///
+/// For a negative `shift` (where the quantizer puts every channel of the int16 formats),
+/// `multiplier >= 0` and `val` in `[-2^48, 2^48)` (where the 64-bit product cannot overflow)
+/// it computes the same value in 32 x 32-bit multiplies
+/// ([`requantize_q32`]).
 #[inline]
 pub fn requantize_s64(val: i64, multiplier: i32, shift: i32) -> i32 {
+    match Q32::new(multiplier, shift) {
+        Some(q) if (-(1 << 16)..1 << 16).contains(&((val >> 32) as i32)) => requantize_q32(val, q),
+        _ => requantize_s64_wide(val, multiplier, shift),
+    }
+}
+
+/// One channel's requantization as [`requantize_q32`] computes it: with `k = 15 - shift` the
+/// total right shift of [`requantize_s64`] (`floor((val * m15 + 2^(k - 1)) / 2^k)`),
+///
+/// - `k` in `[16, 32]`: `multiplier = m15 * 2^(32 - k)` (below 2^31), `low_round = 2^31`,
+///   `round = 0`, `shift = 0`: the value is `floor((val * multiplier + 2^31) / 2^32)`;
+/// - `k` in `[33, 46]`: `multiplier = m15`, `low_round = 0`, `round = 2^(k - 33)`, `shift = k -
+///   32`: the value is `floor((floor(val * m15 / 2^32) + round) / 2^shift)` (`2^(k - 1)` is a
+///   multiple of 2^32 there, and nested floor divisions are one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Q32 {
+    multiplier: u32,
+    low_round: u32,
+    round: i32,
+    shift: u32,
+}
+
+impl Q32 {
+    /// The form for `multiplier >= 0` and `shift` in `[-31, -1]`; `None` otherwise.
+    #[inline(always)]
+    pub const fn new(multiplier: i32, shift: i32) -> Option<Self> {
+        if multiplier < 0 || shift < MIN_SHIFT_S64 || shift > -1 {
+            return None;
+        }
+        let m15 = reduce_multiplier(multiplier) as u32;
+        let k = (15 - shift) as u32;
+        Some(if k <= 32 {
+            Self {
+                multiplier: m15 << (32 - k),
+                low_round: 1 << 31,
+                round: 0,
+                shift: 0,
+            }
+        } else {
+            Self {
+                multiplier: m15,
+                low_round: 0,
+                round: 1 << (k - 33),
+                shift: k - 32,
+            }
+        })
+    }
+}
+
+/// [`requantize_s64`]'s value for `val` in `[-2^48, 2^48)`, from 32 x 32-bit products: `val = hi * 2^32 +
+/// lo` with `lo` unsigned, so `floor((val * q + c) / 2^32) = hi * q + floor((lo * q + c) /
+/// 2^32)` for `c < 2^32` (the first term is a multiple of 2^32 before the division); then the
+/// rounding and the shift of [`Q32`], and saturation to i32.
+#[inline(always)]
+pub fn requantize_q32(val: i64, q: Q32) -> i32 {
+    let low = (u64::from(val as u32) * u64::from(q.multiplier) + u64::from(q.low_round)) >> 32;
+    let high = i64::from((val >> 32) as i32) * i64::from(q.multiplier as i32);
+    let r = high + low as i64 + i64::from(q.round);
+    if r as i32 as i64 == r {
+        (r as i32) >> q.shift
+    } else {
+        (r >> q.shift).clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+    }
+}
+
+/// [`requantize_s64`] for any shift, in 64-bit arithmetic.
+#[inline]
+fn requantize_s64_wide(val: i64, multiplier: i32, shift: i32) -> i32 {
     let m15 = i64::from(reduce_multiplier(multiplier));
     let right = (14 - shift.clamp(MIN_SHIFT_S64, MAX_SHIFT_S64)) as u32;
     let r = if val.unsigned_abs() < 1 << 47 {
@@ -216,38 +290,58 @@ impl<'a> DenseInt16<'a> {
         }
     }
 
-    /// Every output channel's requantized accumulator, two channels per pass over `x` (the
-    /// panel's rows 0-1, then 2-3; a pair past the last output is skipped).
-    #[inline]
-    fn channels_into(&self, x: &[i16], out: impl FnMut(usize, i32)) {
+    /// `y[o] = act(requantize_s64(acc[o], multiplier[o], shift[o]))` for every output channel
+    /// `o` that `y` has, two channels per pass over `x` (the panel's rows 0-1,
+    /// then 2-3).
+    #[inline(always)]
+    fn channels_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
         match self.weights {
-            Weights::I8(panels) => self.pairs(panels, x, rlfc_dsp::dot_i8_i64, out),
-            Weights::I16(panels) => self.pairs(panels, x, rlfc_dsp::dot_i16, out),
+            Weights::I8(panels) => self.pairs(panels, x, rlfc_dsp::dot_i8_i64, y, act),
+            Weights::I16(panels) => self.pairs(panels, x, rlfc_dsp::dot_i16, y, act),
         }
     }
 
+    /// The panels whose four rows are all outputs, then the last panel's rows that are.
     #[inline(always)]
-    fn pairs<G>(
+    fn pairs<G, T>(
         &self,
         panels: &[G],
         x: &[i16],
         dot: impl Fn(&[G], &[i16], usize, &mut [i64; 2]),
-        mut out: impl FnMut(usize, i32),
+        y: &mut [T],
+        act: impl Fn(i32) -> T,
     ) {
         let groups = self.width().panels(self.desc).groups().max(1);
-        let outputs = self.desc.outputs as usize;
-        for (p, panel) in panels.chunks_exact(groups).enumerate() {
+        let n = y.len().min(self.desc.outputs as usize);
+        let Some(y) = y.get_mut(..n) else { return };
+        let (whole, rest) = y.as_chunks_mut::<PANEL_ROWS>();
+        let (bias, _) = self.bias.as_chunks::<PANEL_ROWS>();
+        let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
+        let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
+        let channels = bias.iter().zip(multiplier).zip(shift);
+        let mut buf = Short::new();
+        let x = whole_blocks(x, &mut buf);
+        let mut panels = panels.chunks_exact(groups);
+        for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {
             for half in 0..PANEL_ROWS / 2 {
-                let first = p * PANEL_ROWS + 2 * half;
-                if first >= outputs {
-                    break;
-                }
-                let mut acc = [bias_of(self.bias, first), bias_of(self.bias, first + 1)];
+                let r = 2 * half;
+                let mut acc = [b[r], b[r + 1]];
                 dot(panel, x, half, &mut acc);
-                for (o, acc) in (first..outputs.min(first + 2)).zip(acc) {
-                    let (m, s) = (bias_of(self.multiplier, o), bias_of(self.shift, o));
-                    out(o, requantize_s64(acc, m, s));
-                }
+                y[r] = act(requantize_s64(acc[0], m[r], s[r]));
+                y[r + 1] = act(requantize_s64(acc[1], m[r + 1], s[r + 1]));
+            }
+        }
+        // The last panel's rows past the outputs are zero padding.
+        let (Some(panel), first) = (panels.next(), PANEL_ROWS * whole.len()) else {
+            return;
+        };
+        for (half, y) in rest.chunks_mut(2).enumerate() {
+            let o = first + 2 * half;
+            let mut acc = [bias_of(self.bias, o), bias_of(self.bias, o + 1)];
+            dot(panel, x, half, &mut acc);
+            for (k, (y, acc)) in y.iter_mut().zip(acc).enumerate() {
+                let (m, s) = (bias_of(self.multiplier, o + k), bias_of(self.shift, o + k));
+                *y = act(requantize_s64(acc, m, s));
             }
         }
     }
@@ -353,16 +447,11 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     /// Identity: `clamp(v, -32767, 32767)`; ReLU: `clamp(v, 0, 32767)`; tanh:
     /// `tanh_q12_to_q15(v)` (Q0.15).
     fn forward(&self, x: &[i16], y: &mut [i16]) {
-        let activation = self.desc.activation;
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => tanh_q12_to_q15(v),
-                    Activation::Relu => v.clamp(0, 32767) as i16,
-                    Activation::Identity => v.clamp(-32767, 32767) as i16,
-                };
-            }
-        });
+        match self.desc.activation {
+            Activation::Tanh => self.channels_into(x, y, tanh_q12_to_q15),
+            Activation::Relu => self.channels_into(x, y, |v| v.clamp(0, 32767) as i16),
+            Activation::Identity => self.channels_into(x, y, |v| v.clamp(-32767, 32767) as i16),
+        }
     }
 
     /// The last layer: int16 input to f32 output.
@@ -370,16 +459,13 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     /// tanh: `tanh_q12_to_q15(v) * 2^-15`; identity: `v * output_scale`; ReLU:
     /// `max(v, 0) * output_scale` (`v` converted to f32 with one rounding).
     fn forward_output(&self, x: &[i16], y: &mut [f32]) {
+        // One copy of the channel loop for every activation: the last layer has few channels.
         let scale = self.quant.output_scale;
         let activation = self.desc.activation;
-        self.channels_into(x, |o, v| {
-            if let Some(y) = y.get_mut(o) {
-                *y = match activation {
-                    Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
-                    Activation::Identity => v as f32 * scale,
-                    Activation::Relu => v.max(0) as f32 * scale,
-                };
-            }
+        self.channels_into(x, y, |v| match activation {
+            Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
+            Activation::Identity => v as f32 * scale,
+            Activation::Relu => v.max(0) as f32 * scale,
         });
     }
 
@@ -451,6 +537,48 @@ mod tests {
                 "{val} {m} {s}"
             );
         }
+    }
+
+    #[test]
+    fn the_32_bit_requantization_gives_the_64_bit_bits_for_every_shift_it_takes() {
+        let mut state = 0x2545_F491_4F6C_DD1D_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let bound = 1i64 << 48;
+        let edges = [-bound, -(1 << 41), -1, 0, 1, 1 << 41, bound - 1];
+        for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
+            let Some(_) = Q32::new(1 << 30, shift) else {
+                assert!(shift >= 0, "{shift}");
+                continue;
+            };
+            for round in 0..20_000 {
+                let r = next();
+                // Multipliers over the whole range, the reduction's edge included.
+                let m = match round % 4 {
+                    0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
+                    1 => (r >> 40) as i32 & 0x7FFF,
+                    _ => (r >> 33) as i32,
+                };
+                // Accumulators of every magnitude below 2^48: 0 to 48 significant bits.
+                let val = match round % 56 {
+                    k @ 0..7 => edges[k as usize],
+                    k => (next() as i64) >> (k + 8),
+                };
+                let q = Q32::new(m, shift).expect("a non-negative multiplier");
+                assert_eq!(
+                    requantize_q32(val, q),
+                    requantize_s64_wide(val, m, shift),
+                    "{val} {m} {shift}"
+                );
+                assert_eq!(requantize_s64(val, m, shift), requantize_q32(val, q));
+            }
+        }
+        assert_eq!(Q32::new(-1, -8), None);
+        assert_eq!(Q32::new(1, 0), None);
     }
 
     #[test]

@@ -387,6 +387,36 @@ pub(crate) fn typed<T: bytemuck::Pod>(part: &[u8]) -> Option<&[T]> {
     bytemuck::try_cast_slice(part).ok()
 }
 
+/// Most codes of an input that [`whole_blocks`] copies.
+pub(crate) const SHORT: usize = 64;
+
+/// [`SHORT`] codes, 8-byte aligned (the kernels load input pairs with `LDRD`).
+#[repr(C, align(8))]
+pub(crate) struct Short(pub [i16; SHORT]);
+
+impl Short {
+    pub const fn new() -> Self {
+        Self([0; SHORT])
+    }
+}
+
+/// `x` as the kernels take it: the kernels run their asm on whole blocks of four inputs only,
+/// so an input that ends in a partial block would have every panel add its last inputs in
+/// portable code. An input of at most [`SHORT`] codes that does (the first layer's
+/// observation) is copied into `buf` with zeros up to a whole block; the zeros meet the panels'
+/// zero padding, as an input past the end reads 0 anyway. Others are returned as they are.
+#[inline(always)]
+pub(crate) fn whole_blocks<'b>(x: &'b [i16], buf: &'b mut Short) -> &'b [i16] {
+    let n = x.len().next_multiple_of(4);
+    if n == x.len() || n > SHORT {
+        return x;
+    }
+    for (b, &v) in buf.0.iter_mut().zip(x) {
+        *b = v;
+    }
+    buf.0.get(..n).unwrap_or_default()
+}
+
 /// The output `y[o]` of panel `panel`'s row `row`, if the layer has that output.
 #[inline(always)]
 pub(crate) fn output_of<T>(y: &mut [T], panel: usize, row: usize) -> Option<&mut T> {
@@ -474,6 +504,30 @@ mod tests {
             if let Some((o, i)) = *place {
                 assert_eq!(panels.index(o, i, |k| k), k);
             }
+        }
+    }
+
+    #[test]
+    fn an_input_copied_to_whole_blocks_gives_the_same_sums() {
+        for n in (0..=12usize).chain(SHORT - 2..=SHORT + 9) {
+            // Enough groups of four rows for the input, weights of every sign.
+            let panel: std::vec::Vec<rlfc_dsp::GroupI8> = (0..n.div_ceil(4))
+                .map(|g| {
+                    core::array::from_fn(|r| {
+                        core::array::from_fn(|j| ((16 * g + 4 * r + j) as i8).wrapping_sub(64))
+                    })
+                })
+                .collect();
+            let x: std::vec::Vec<i16> = (0..n).map(|i| 7 - 3 * i as i16).collect();
+            let mut want = [5i32; 4];
+            rlfc_dsp::dot_i8_i32(&panel, &x, &mut want);
+            let mut buf = Short::new();
+            let padded = whole_blocks(&x, &mut buf);
+            let copied = n % 4 != 0 && n <= SHORT;
+            assert_eq!(padded.len(), if copied { n.next_multiple_of(4) } else { n });
+            let mut got = [5i32; 4];
+            rlfc_dsp::dot_i8_i32(&panel, padded, &mut got);
+            assert_eq!(got, want, "{n} inputs");
         }
     }
 
