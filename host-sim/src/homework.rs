@@ -86,12 +86,13 @@ pub struct DeployCheck {
 
 /// Runs the homework into `request.out`.
 pub fn run(request: &HomeworkRequest) -> Result<HomeworkOutcome, RunError> {
-    let args = request;
     let t0 = Instant::now();
-    let out = &args.out;
+    let out = &request.out;
     // Task 13's study is checked before Part 1 starts: a bad --episodes or --seeds fails now.
-    let episodes = args.episodes.unwrap_or(if args.full { 6000 } else { 1200 });
-    let seeds = args.seeds.unwrap_or(if args.full { 3 } else { 1 });
+    let episodes = request
+        .episodes
+        .unwrap_or(if request.full { 6000 } else { 1200 });
+    let seeds = request.seeds.unwrap_or(if request.full { 3 } else { 1 });
     crate::bounds::capped(
         "--seeds",
         usize::try_from(seeds).unwrap_or(usize::MAX),
@@ -100,35 +101,34 @@ pub fn run(request: &HomeworkRequest) -> Result<HomeworkOutcome, RunError> {
         "each seed trains one run per algorithm",
     )?;
     let config = Task13Config {
-        preset: args.preset,
+        preset: request.preset,
         episodes,
         checkpoints: Task13Config::scaled_checkpoints(episodes),
         seeds: (1..=seeds).collect(),
         algorithms: vec![Algorithm::Ddpg, Algorithm::Td3],
-        eval_episodes: if args.full { 20 } else { 10 },
+        eval_episodes: if request.full { 20 } else { 10 },
         jobs: std::thread::available_parallelism().map_or(1, usize::from),
         out: out.join("task13"),
-        command: args.command.clone(),
+        command: request.command.clone(),
         precision: Precision::F32,
         resume_every_episodes: 0,
         randomize: crate::plant::Randomization::default(),
         robustness: true,
     };
     config.validate()?;
-    std::fs::create_dir_all(out).map_err(|error| crate::io::FileError::Io {
-        what: format!("creating {}", out.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(out), || {
+        format!("creating {}", out.display())
     })?;
     let mut md = String::new();
     let _ = writeln!(md, "# The homework with rlfc\n");
-    let _ = writeln!(md, "Produced by `{}`.\n", args.command.clone());
+    let _ = writeln!(md, "Produced by `{}`.\n", request.command.clone());
 
     eprintln!("== Tasks 1-12: the finite MDP, Q-learning, dynamic programming");
     tasks_1_to_12(&mut md, out)?;
     eprintln!("== Task 13: DDPG vs TD3 on the biped");
-    let outcome = study::run(&config, &MultiProgress::new(), args.quiet)?;
+    let outcome = study::run(&config, &MultiProgress::new(), request.quiet)?;
     task_13(&mut md, &config, &outcome);
-    let deployments = deployment(&mut md, out, &config, &outcome, args.qemu)?;
+    let deployments = deployment(&mut md, out, &config, &outcome, request.qemu)?;
     let _ = writeln!(md, "Total wall time: {:.0} s.", t0.elapsed().as_secs_f64());
     let path = out.join("report.md");
     crate::io::write_atomic(&path, md.as_bytes())?;

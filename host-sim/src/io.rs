@@ -6,12 +6,13 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-/// A file could not be written, or will not be writable. (The I/O error is part of the message,
+/// A file could not be read, written or placed, or will not be writable. (The I/O error is part of the message,
 /// not a `source`, so that an error chain prints it once.)
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum FileError {
-    /// A step of the write failed: `what` names the step and the path.
+    /// A file step (creating a directory, reading, writing, syncing, renaming) failed: `what`
+    /// names the step and the path.
     #[error("{what}: {error}")]
     Io {
         /// The step and its path, e.g. `writing out/summary.json`.
@@ -35,8 +36,8 @@ pub enum FileError {
     Json(#[from] serde_json::Error),
 }
 
-/// `result`'s error as [`FileError::Io`] for the step `what`.
-fn step<T>(result: std::io::Result<T>, what: impl FnOnce() -> String) -> Result<T, FileError> {
+/// `result`'s error as [`FileError::Io`] for the step `what` (built only on an error).
+pub fn step<T>(result: std::io::Result<T>, what: impl FnOnce() -> String) -> Result<T, FileError> {
     result.map_err(|error| FileError::Io {
         what: what(),
         error,

@@ -196,12 +196,9 @@ fn save(picture: &impl Draw, path: &Path, size: (u32, u32)) -> Result<(), PlotEr
         }
         _ => return Err(PlotError::Format(path.to_path_buf())),
     }
-    std::fs::rename(&tmp, path).map_err(|error| {
-        PlotError::File(FileError::Io {
-            what: format!("renaming into {}", path.display()),
-            error,
-        })
-    })
+    Ok(crate::io::step(std::fs::rename(&tmp, path), || {
+        format!("renaming into {}", path.display())
+    })?)
 }
 
 /// A grid of values in `[0, 1]` drawn as coloured cells with their percentages (e.g. a walk
@@ -363,9 +360,8 @@ fn temp_sibling(path: &Path, ext: &str) -> Result<PathBuf, PlotError> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    std::fs::create_dir_all(&dir).map_err(|error| FileError::Io {
-        what: format!("creating directory {}", dir.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(&dir), || {
+        format!("creating directory {}", dir.display())
     })?;
     let stem = path
         .file_stem()

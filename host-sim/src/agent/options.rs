@@ -300,13 +300,7 @@ impl Td3Options {
         ] {
             o.validate(name)?;
         }
-        self.precision.check_available().map_err(|reason| {
-            OptionError::new(
-                "precision",
-                format!("{:?}", self.precision).to_lowercase(),
-                reason.to_string(),
-            )
-        })?;
+        self.precision.check_available()?;
         Ok(())
     }
 }

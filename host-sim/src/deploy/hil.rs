@@ -80,9 +80,8 @@ pub struct DeployOptions {
 /// Runs the policy file at `path` on the host and on the board `options` selects (the
 /// simulated MCU, or the firmware under QEMU), closing the loop around `options.plant`.
 pub fn deploy(path: &Path, options: &DeployOptions) -> Result<Deployment, DeployError> {
-    let bytes = std::fs::read(path).map_err(|error| crate::io::FileError::Io {
-        what: format!("reading {}", path.display()),
-        error,
+    let bytes = crate::io::step(std::fs::read(path), || {
+        format!("reading {}", path.display())
     })?;
     let file =
         rlfc_firmware_sim::PolicyBytes::new(&bytes).map_err(|error| DeployError::Decode {

@@ -40,6 +40,13 @@ impl Precision {
 )]
 pub struct Unavailable;
 
+impl From<Unavailable> for crate::bounds::OptionError {
+    /// The option `precision = bf16`, refused on this machine.
+    fn from(reason: Unavailable) -> Self {
+        Self::new("precision", "bf16", reason.to_string())
+    }
+}
+
 /// Smallest `m`, `k` and `n` a product needs to go to the tile unit under [`Precision::Bf16`]:
 /// narrower ones (a layer with the observation or action as input, the critic's one output)
 /// would be mostly padding, and stay f32.

@@ -61,6 +61,14 @@ pub enum MakeError {
     NothingToLearn,
 }
 
+/// Refuses plant flags (non-default biped options) for a plant other than the biped.
+fn only_the_biped_takes_flags(kind: PlantKind, biped: &BipedOptions) -> Result<(), MakeError> {
+    if kind != PlantKind::Biped && *biped != BipedOptions::default() {
+        return Err(MakeError::NotBiped(kind.name()));
+    }
+    Ok(())
+}
+
 /// Builds a plant with its default options, ready for `reset`. Every run gets its own instance,
 /// so runs can live on separate threads.
 pub fn make(kind: PlantKind) -> Result<Box<dyn Env + Send>, MakeError> {
@@ -70,9 +78,7 @@ pub fn make(kind: PlantKind) -> Result<Box<dyn Env + Send>, MakeError> {
 /// Builds a plant; `biped` are the biped's options (the plant flags), which the other plants
 /// take only at their defaults.
 pub fn make_with(kind: PlantKind, biped: &BipedOptions) -> Result<Box<dyn Env + Send>, MakeError> {
-    if kind != PlantKind::Biped && *biped != BipedOptions::default() {
-        return Err(MakeError::NotBiped(kind.name()));
-    }
+    only_the_biped_takes_flags(kind, biped)?;
     match kind {
         PlantKind::Pendulum => Ok(Box::new(Pendulum::new())),
         PlantKind::Biped => Biped::new(*biped)
@@ -96,18 +102,12 @@ pub fn make_hil(
     act: usize,
     noise_steps: usize,
 ) -> Result<Box<dyn Plant>, MakeError> {
+    only_the_biped_takes_flags(kind, biped)?;
     match kind {
         // The cart is rlfc-firmware-sim's own plant, with its encoder channel.
-        PlantKind::Cart if *biped == BipedOptions::default() => Ok(Box::new(Cart::default())),
-        PlantKind::Noise if *biped == BipedOptions::default() => {
-            Ok(Box::new(NoisePlant::new(obs, act, noise_steps)))
-        }
-        PlantKind::Pendulum if *biped == BipedOptions::default() => {
-            Ok(Box::new(EnvPlant::new(Pendulum::new())))
-        }
-        PlantKind::Cart | PlantKind::Noise | PlantKind::Pendulum => {
-            Err(MakeError::NotBiped(kind.name()))
-        }
+        PlantKind::Cart => Ok(Box::new(Cart::default())),
+        PlantKind::Noise => Ok(Box::new(NoisePlant::new(obs, act, noise_steps))),
+        PlantKind::Pendulum => Ok(Box::new(EnvPlant::new(Pendulum::new()))),
         PlantKind::Biped => Biped::new(*biped)
             .map(|b| Box::new(EnvPlant::new(b)) as Box<dyn Plant>)
             .map_err(|e| MakeError::Options("biped", e)),

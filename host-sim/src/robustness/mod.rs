@@ -302,9 +302,8 @@ pub fn run(study: &Study, progress: Progress) -> Result<Outcome, RobustnessError
         .map(|i| plants.iter().position(|o| *o == plants[i]).unwrap_or(i))
         .collect();
     let unique: Vec<usize> = (0..points.len()).filter(|&i| first[i] == i).collect();
-    std::fs::create_dir_all(&study.out).map_err(|error| crate::io::FileError::Io {
-        what: format!("creating {}", study.out.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(&study.out), || {
+        format!("creating {}", study.out.display())
     })?;
     // Points an earlier invocation with this --out measured are read back.
     let mut cached = Vec::new();

@@ -76,11 +76,9 @@ pub fn export_best(
         };
         let ckpt = run.files(&config.out).checkpoint(eval.episode);
         let actor_path = ckpt.join("actor.json");
-        let text =
-            std::fs::read_to_string(&actor_path).map_err(|error| crate::io::FileError::Io {
-                what: format!("reading {}", actor_path.display()),
-                error,
-            })?;
+        let text = crate::io::step(std::fs::read_to_string(&actor_path), || {
+            format!("reading {}", actor_path.display())
+        })?;
         let actor: ActorFile =
             serde_json::from_str(&text).map_err(|error| super::StudyError::Json {
                 path: actor_path.clone(),

@@ -304,13 +304,7 @@ impl Task13Config {
             cores,
             "one run per core of this machine",
         )?;
-        self.precision.check_available().map_err(|reason| {
-            OptionError::new(
-                "precision",
-                format!("{:?}", self.precision).to_lowercase(),
-                reason.to_string(),
-            )
-        })?;
+        self.precision.check_available()?;
         for &c in &self.checkpoints {
             bounds::capped(
                 "checkpoints",
@@ -463,9 +457,8 @@ pub fn run(
 ) -> Result<Task13Outcome, StudyError> {
     config.validate()?;
     let t0 = Instant::now();
-    std::fs::create_dir_all(&config.out).map_err(|error| crate::io::FileError::Io {
-        what: format!("creating {}", config.out.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(&config.out), || {
+        format!("creating {}", config.out.display())
     })?;
     let checkpoints = config.checkpoint_list();
     let jobs = config.runs();

@@ -348,9 +348,8 @@ impl Plan {
     /// (`OUT/slurm/`: Slurm does not create it).
     pub fn write(&self) -> Result<(), StudyError> {
         let logs = self.config.out.join("slurm");
-        std::fs::create_dir_all(&logs).map_err(|error| crate::io::FileError::Io {
-            what: format!("creating {}", logs.display()),
-            error,
+        crate::io::step(std::fs::create_dir_all(&logs), || {
+            format!("creating {}", logs.display())
         })?;
         crate::io::write_atomic(&self.script, self.sbatch_script()?.as_bytes())?;
         Ok(())

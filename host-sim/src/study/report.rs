@@ -676,24 +676,19 @@ fn observations(
         [a, b] => [a, b],
         _ => return out,
     };
-    faster(&mut out, outcome, [a, b], checkpoints);
+    faster(&mut out, outcome, [a, b]);
     higher(&mut out, outcome, [a, b], checkpoints);
-    steadiness(&mut out, outcome, [a, b], checkpoints);
-    more_training(&mut out, outcome, [a, b], checkpoints);
-    walking_seeds(&mut out, outcome, [a, b], checkpoints);
-    q0_against_return(&mut out, outcome, [a, b], checkpoints);
-    matlab_context(&mut out, outcome, [a, b], checkpoints);
+    steadiness(&mut out, [a, b], checkpoints);
+    more_training(&mut out, [a, b], checkpoints);
+    walking_seeds(&mut out, [a, b]);
+    q0_against_return(&mut out, [a, b]);
+    matlab_context(&mut out, [a, b], checkpoints);
     out
 }
 
 /// Which learned faster: the first episode at which the seed-mean AverageReward covers half
 /// the way from where both started (after one full averaging window) to the best peak.
-fn faster(
-    out: &mut Vec<String>,
-    outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    _checkpoints: &[usize],
-) {
+fn faster(out: &mut Vec<String>, outcome: &Task13Outcome, [a, b]: [&AlgoData<'_>; 2]) {
     let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let window = super::averaging_window(outcome.config.episodes);
     let start_at = |c: &Curve| c.points.get(window - 1).map_or(f64::NAN, |p| p.1);
@@ -769,12 +764,7 @@ fn higher(
 }
 
 /// Steadiness: spread over seeds at the last checkpoint, and the fall from each seed's peak.
-fn steadiness(
-    out: &mut Vec<String>,
-    _outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    checkpoints: &[usize],
-) {
+fn steadiness(out: &mut Vec<String>, [a, b]: [&AlgoData<'_>; 2], checkpoints: &[usize]) {
     let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     if let Some(&c) = checkpoints.last() {
         let steadiness = |d: &AlgoData<'_>| -> (f64, f64) {
@@ -818,12 +808,7 @@ fn steadiness(
 }
 
 /// More training: first to last checkpoint.
-fn more_training(
-    out: &mut Vec<String>,
-    _outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    checkpoints: &[usize],
-) {
+fn more_training(out: &mut Vec<String>, [a, b]: [&AlgoData<'_>; 2], checkpoints: &[usize]) {
     if let (Some(&c0), Some(&c1)) = (checkpoints.first(), checkpoints.last()) {
         for d in [a, b] {
             let (m0, _) = mean_std(&at(d, c0));
@@ -842,12 +827,7 @@ fn more_training(
 }
 
 /// Walking seeds.
-fn walking_seeds(
-    out: &mut Vec<String>,
-    _outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    _checkpoints: &[usize],
-) {
+fn walking_seeds(out: &mut Vec<String>, [a, b]: [&AlgoData<'_>; 2]) {
     for d in [a, b] {
         let walking = d
             .runs
@@ -871,12 +851,7 @@ fn walking_seeds(
 }
 
 /// Q0 against the real discounted return of the same episodes.
-fn q0_against_return(
-    out: &mut Vec<String>,
-    _outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    _checkpoints: &[usize],
-) {
+fn q0_against_return(out: &mut Vec<String>, [a, b]: [&AlgoData<'_>; 2]) {
     for d in [a, b] {
         let mut diffs = Vec::new();
         let mut q0s = Vec::new();
@@ -911,12 +886,7 @@ fn q0_against_return(
 }
 
 /// MATLAB's published comparison, for context.
-fn matlab_context(
-    out: &mut Vec<String>,
-    _outcome: &Task13Outcome,
-    [a, b]: [&AlgoData<'_>; 2],
-    checkpoints: &[usize],
-) {
+fn matlab_context(out: &mut Vec<String>, [a, b]: [&AlgoData<'_>; 2], checkpoints: &[usize]) {
     let (ta, tb) = (algo_title(a.algorithm), algo_title(b.algorithm));
     let last = checkpoints.last().copied().unwrap_or(0);
     let final_avg = |d: &AlgoData<'_>| d.average_reward.last();

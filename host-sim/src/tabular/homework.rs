@@ -884,9 +884,8 @@ pub const OUTPUT_FILES: [&str; 6] = [
 /// ([`render_markdown`]). Every file is written atomically. Returns the paths, in
 /// [`OUTPUT_FILES`] order.
 pub fn write_outputs(report: &HomeworkReport, dir: &Path) -> Result<Vec<PathBuf>, HomeworkError> {
-    std::fs::create_dir_all(dir).map_err(|error| FileError::Io {
-        what: format!("cannot create {}", dir.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(dir), || {
+        format!("cannot create {}", dir.display())
     })?;
     let [curve, csv, alt_csv, json, text, markdown] = OUTPUT_FILES.map(|f| dir.join(f));
     learning_curve(report).save(&curve)?;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use super::{EpisodeStats, LoopState, RunConfig, RunFiles, RunRng, TrainError, TrainSummary};
 use crate::agent::{Td3, Td3State};
 use crate::deploy::{ActorDesc, ActorMetadata, DenseLayer, encode_f32};
-use crate::io::{FileError, write_atomic, write_json_atomic};
+use crate::io::{FileError, step, write_atomic, write_json_atomic};
 use crate::nn::Mlp;
 use crate::noise::Noise;
 use crate::plot::{Figure, Panel, Series};
@@ -385,23 +385,16 @@ pub(super) struct EpisodeLog {
 impl EpisodeLog {
     pub(super) fn open(path: &Path, stats: &[EpisodeStats]) -> Result<Self, FileError> {
         write_atomic(path, csv(stats).as_bytes())?;
-        let file = OpenOptions::new()
-            .append(true)
-            .open(path)
-            .map_err(|error| FileError::Io {
-                what: format!("opening {}", path.display()),
-                error,
-            })?;
+        let file = step(OpenOptions::new().append(true).open(path), || {
+            format!("opening {}", path.display())
+        })?;
         Ok(Self { file })
     }
 
     pub(super) fn append(&mut self, s: &EpisodeStats) -> Result<(), FileError> {
-        self.file
-            .write_all(csv_line(s).as_bytes())
-            .map_err(|error| FileError::Io {
-                what: "appending to episodes.csv".into(),
-                error,
-            })
+        step(self.file.write_all(csv_line(s).as_bytes()), || {
+            "appending to episodes.csv".into()
+        })
     }
 }
 

@@ -424,9 +424,8 @@ fn starting_state(
         dirs.extend(entries.filter_map(Result::ok).map(|e| e.path()));
     }
     for dir in &dirs {
-        crate::io::remove_stale_temps(dir).map_err(|error| crate::io::FileError::Io {
-            what: format!("cleaning {}", dir.display()),
-            error,
+        crate::io::step(crate::io::remove_stale_temps(dir), || {
+            format!("cleaning {}", dir.display())
         })?;
     }
 

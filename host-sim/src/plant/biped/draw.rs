@@ -4,7 +4,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::io::FileError;
 use crate::plot::PlotError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -221,12 +220,9 @@ impl Rollout {
                 root.present().map_err(draw_err)?;
             }
         }
-        std::fs::rename(&tmp, path).map_err(|error| {
-            PlotError::File(FileError::Io {
-                what: format!("renaming into {}", path.display()),
-                error,
-            })
-        })
+        Ok(crate::io::step(std::fs::rename(&tmp, path), || {
+            format!("renaming into {}", path.display())
+        })?)
     }
 
     /// Writes frame `index` (0 = after the reset) as a PNG still, as it appears in the GIF.
@@ -244,12 +240,9 @@ impl Rollout {
             self.draw_frame(&root, index, size)?;
             root.present().map_err(draw_err)?;
         }
-        std::fs::rename(&tmp, path).map_err(|error| {
-            PlotError::File(FileError::Io {
-                what: format!("renaming into {}", path.display()),
-                error,
-            })
-        })
+        Ok(crate::io::step(std::fs::rename(&tmp, path), || {
+            format!("renaming into {}", path.display())
+        })?)
     }
 
     fn draw_frame<DB: DrawingBackend>(
@@ -355,12 +348,9 @@ impl Rollout {
             draw_text(&bottom, &text, (8, 6), 15)?;
             root.present().map_err(draw_err)?;
         }
-        std::fs::rename(&tmp, path).map_err(|error| {
-            PlotError::File(FileError::Io {
-                what: format!("renaming into {}", path.display()),
-                error,
-            })
-        })
+        Ok(crate::io::step(std::fs::rename(&tmp, path), || {
+            format!("renaming into {}", path.display())
+        })?)
     }
 }
 
@@ -592,9 +582,8 @@ fn temp_sibling(path: &Path) -> Result<std::path::PathBuf, PlotError> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    std::fs::create_dir_all(&dir).map_err(|error| FileError::Io {
-        what: format!("creating {}", dir.display()),
-        error,
+    crate::io::step(std::fs::create_dir_all(&dir), || {
+        format!("creating {}", dir.display())
     })?;
     let name = path
         .file_name()
