@@ -28,7 +28,7 @@ use rlfc_dsp::{GroupI8, INT8_ORDER};
 use super::error::{PolicyError, QuantFault, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
-    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, Short, bias_of, channels,
+    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, bias_of, channels,
     positive_finite, push_padding, push_part, push_values, round_to_i32, typed, whole_blocks,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
@@ -167,7 +167,7 @@ impl<'a> DenseInt8<'a> {
         let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
         let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
         let channels = bias.iter().zip(multiplier).zip(shift);
-        let mut buf = Short::new();
+        let mut buf = None;
         let x = whole_blocks(x, &mut buf);
         let mut panels = self.panels.chunks_exact(groups);
         for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {

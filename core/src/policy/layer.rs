@@ -403,14 +403,16 @@ impl Short {
 /// `x` as the kernels take it: the kernels run their asm on whole blocks of four inputs only,
 /// so an input that ends in a partial block would have every panel add its last inputs in
 /// portable code. An input of at most [`SHORT`] codes that does (the first layer's
-/// observation) is copied into `buf` with zeros up to a whole block; the zeros meet the panels'
-/// zero padding, as an input past the end reads 0 anyway. Others are returned as they are.
+/// observation) is copied into `buf` (created, and zeroed, only then) with zeros up to a whole
+/// block; the zeros meet the panels' zero padding, as an input past the end reads 0 anyway.
+/// Others are returned as they are.
 #[inline(always)]
-pub(crate) fn whole_blocks<'b>(x: &'b [i16], buf: &'b mut Short) -> &'b [i16] {
+pub(crate) fn whole_blocks<'b>(x: &'b [i16], buf: &'b mut Option<Short>) -> &'b [i16] {
     let n = x.len().next_multiple_of(4);
     if n == x.len() || n > SHORT {
         return x;
     }
+    let buf = buf.insert(Short::new());
     for (b, &v) in buf.0.iter_mut().zip(x) {
         *b = v;
     }
@@ -521,7 +523,7 @@ mod tests {
             let x: std::vec::Vec<i16> = (0..n).map(|i| 7 - 3 * i as i16).collect();
             let mut want = [5i32; 4];
             rlfc_dsp::dot_i8_i32(&panel, &x, &mut want);
-            let mut buf = Short::new();
+            let mut buf = None;
             let padded = whole_blocks(&x, &mut buf);
             let copied = n % 4 != 0 && n <= SHORT;
             assert_eq!(padded.len(), if copied { n.next_multiple_of(4) } else { n });
