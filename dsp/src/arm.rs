@@ -98,6 +98,33 @@ macro_rules! i16_block {
     };
 }
 
+/// int16, one pass of [`dot_i16_panels`] over the current pair of rows: its two biases from
+/// `{s}` plus the distance to the biases (on the stack), the input from its start and the group count from the stack, an odd last group, the
+/// unrolled blocks, the sums back to `{s}` (which moves on 16 bytes).
+macro_rules! pass_i16 {
+    () => {
+        concat!(
+            "ldr {a}, [sp, #20]\n",
+            "add {a}, {a}, {s}\n",
+            "ldrd {l0}, {h0}, [{a}]\n",
+            "ldrd {l1}, {h1}, [{a}, #8]\n",
+            "ldr {x}, [sp]\n",
+            "ldr {n}, [sp, #4]\n",
+            "lsrs {n}, {n}, #1\n",
+            "bcc 7f\n",
+            "ldr {x01}, [{x}, {n}, lsl #3]\n",
+            "add {a}, {w}, {n}, lsl #5\n",
+            "ldrd {a}, {b}, [{a}]\n",
+            "smlald {l0}, {h0}, {a}, {x01}\n",
+            "smlald {l1}, {h1}, {b}, {x01}\n",
+            "7:\n",
+            unrolled!(i16_block!()),
+            "strd {l1}, {h1}, [{s}, #8]\n",
+            "strd {l0}, {h0}, [{s}], #16\n",
+        )
+    };
+}
+
 /// int8 weights, i32 sums, one block: 4 inputs, one group of the 4 rows.
 macro_rules! i8_i32_block {
     () => {
@@ -334,4 +361,284 @@ pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
     }
     *acc = [join(l0, h0), join(l1, h1)];
     (rest(panel, blocks), rest(x, 4 * blocks))
+}
+
+/// int16, whole panels of a layer in one asm loop: for each panel, rows 0-1 then rows 2-3,
+/// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (an odd
+/// last group first, then the unrolled blocks), then stored to `sums`. The pass's constants
+/// live in 24 bytes of stack: `[sp]` the input, `[sp, #4]` the groups, `[sp, #8]` and `[sp,
+/// #12]` the weight pointer's moves between passes, `[sp, #16]` the end of the sums, `[sp, #20]`
+/// the distance from the sums to the biases. About 22 instructions per pair of rows outside the
+/// multiply-adds.
+///
+/// # Safety
+///
+/// `x` word aligned with `2 * groups` readable inputs, `groups >= 1`; `panels` word aligned
+/// with `count * groups` readable groups; `bias` and `sums` with `4 * count` readable and
+/// writable sums, `count >= 1`.
+#[inline(always)]
+unsafe fn panels_i16(
+    panels: *const GroupI16,
+    groups: usize,
+    x: *const i16,
+    bias: *const i64,
+    sums: *mut i64,
+    count: usize,
+) {
+    // After a pass the weight pointer has moved 32 bytes per whole block (two groups): from
+    // rows 0-1 back to rows 2-3 of the same panel is `-(32 * blocks - 8)`, from rows 2-3 to
+    // the next panel's rows 0-1 `16 * (groups - 2 * blocks) - 8`.
+    let blocks = groups / 2;
+    let back = (32 * blocks).wrapping_sub(8) as u32;
+    let on = (16 * (groups - 2 * blocks)).wrapping_sub(8) as u32;
+    let end = sums.wrapping_add(4 * count);
+    let distance = (bias as usize).wrapping_sub(sums as usize);
+    // SAFETY: per pass: the odd last group reads 4 bytes of `x` at input `2 * (groups - 1)` and
+    // 8 bytes of the panel's last group; the blocks read 8 bytes of `x` and 2 x 8 bytes of
+    // weights each, all within `x` (`2 * groups` inputs) and the panel (`groups` groups of 16
+    // bytes, rows 0-1 at offset 0, rows 2-3 at offset 8); `count` panels are read, and 16 bytes
+    // of `bias` read and of `sums` written per pass, 2 passes per panel, up to `end`: what the
+    // caller guarantees, word aligned. The 24 bytes pushed are popped before the end; no other
+    // memory is written, only the declared registers and the flags.
+    unsafe {
+        asm!(
+            "str {x23}, [sp, #-4]!",
+            "str {b}, [sp, #-4]!",
+            "str {a}, [sp, #-4]!",
+            "str {x01}, [sp, #-4]!",
+            "str {n}, [sp, #-4]!",
+            "str {x}, [sp, #-4]!",
+            "1:",
+            pass_i16!(),
+            "ldr {a}, [sp, #8]",
+            "sub {w}, {w}, {a}",
+            pass_i16!(),
+            "ldr {a}, [sp, #12]",
+            "add {w}, {w}, {a}",
+            "ldr {a}, [sp, #16]",
+            "cmp {s}, {a}",
+            "bne 1b",
+            "add sp, sp, #24",
+            x = inout(reg) x => _,
+            w = inout(reg) panels => _,
+            n = inout(reg) groups => _,
+            s = inout(reg) sums => _,
+            x01 = inout(reg) back => _,
+            a = inout(reg) on => _,
+            b = inout(reg) end => _,
+            x23 = inout(reg) distance => _,
+            l0 = out(reg) _,
+            h0 = out(reg) _,
+            l1 = out(reg) _,
+            h1 = out(reg) _,
+        );
+    }
+}
+
+/// [`crate::dot_i16_panels`] in one asm loop over the whole panels of `bias` and once more over
+/// its last partial panel (its biases copied, padded with zeros); `false` (nothing done) if the
+/// operands do not suit it: `x` and `panels` word aligned, `x` holding `2 * groups` inputs,
+/// `panels` `groups` groups for every panel of `sums`, `sums.len()` the rows of `bias`'s
+/// panels (`bias.len()` rounded up to a multiple of 4), `groups` at least 1.
+#[inline]
+pub(crate) fn dot_i16_panels(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    bias: &[i64],
+    sums: &mut [i64],
+) -> bool {
+    let count = sums.len() / 4;
+    let fits = groups > 0
+        && sums.len() == bias.len().next_multiple_of(4)
+        && x.len() >= 2 * groups
+        && panels.len() >= count * groups
+        && word_aligned(x.as_ptr())
+        && word_aligned(panels.as_ptr());
+    if !fits {
+        return false;
+    }
+    let whole = bias.len() / 4;
+    if whole > 0 {
+        // SAFETY: `whole <= count` panels of `panels`, `4 * whole` sums of `bias` and `sums`;
+        // the rest checked above.
+        unsafe {
+            panels_i16(
+                panels.as_ptr(),
+                groups,
+                x.as_ptr(),
+                bias.as_ptr(),
+                sums.as_mut_ptr(),
+                whole,
+            )
+        };
+    }
+    let (Some(rest), Some(out)) = (bias.get(4 * whole..), sums.get_mut(4 * whole..)) else {
+        return true;
+    };
+    if !rest.is_empty() && out.len() >= 4 {
+        let mut padded = [0i64; 4];
+        for (p, &b) in padded.iter_mut().zip(rest) {
+            *p = b;
+        }
+        let panel = panels.as_ptr().wrapping_add(whole * groups);
+        // SAFETY: panel `whole < count` of `panels`; 4 sums of `padded` and of `out`.
+        unsafe {
+            panels_i16(
+                panel,
+                groups,
+                x.as_ptr(),
+                padded.as_ptr(),
+                out.as_mut_ptr(),
+                1,
+            )
+        };
+    }
+    true
+}
+
+/// [`crate::requantize_s64_in_place`] for every channel, one pass: `LDRD` of the sum, the
+/// multiplier reduced to Q15 (`USAT`), the shift to `k - 1` (`USAT` to 0..63), `UMULL` and
+/// `MLA` for the 64-bit product, the rounding constant added in two halves, the 64-bit shift
+/// by `k` from three register shifts, the saturation check on the high word (27 instructions per
+/// channel; the ARM register shifts give 0, or the sign, for amounts of 32 or more, which
+/// the portable code reproduces).
+#[inline]
+pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
+    if n == 0 {
+        return;
+    }
+    let base = words.as_mut_ptr();
+    let end = base.wrapping_add(2 * n);
+    // SAFETY: the loop reads the 8-byte sum at `base + 8i`, the multiplier and shift `i`, and
+    // writes the 4-byte value at `base + 4i`, for `i < n`: within `words` (`2n` words), and
+    // `multiplier` and `shift` (`n` each); the write of value `i` lands in sum `i / 2`, read
+    // before. `words` is word aligned (i32), as `LDRD` requires. Writes only the declared
+    // registers and the flags.
+    unsafe {
+        asm!(
+            "1:",
+            "ldrd {lo}, {hi}, [{src}], #8",
+            "ldr {m}, [{mp}], #4",
+            "ldr {k}, [{sp}], #4",
+            "add {m}, {m}, #0x8000",
+            "lsr {m}, {m}, #16",
+            "usat {m}, #15, {m}",
+            "rsb {k}, {k}, #14",
+            "usat {k}, #6, {k}",
+            "umull {pl}, {ph}, {lo}, {m}",
+            "mla {ph}, {hi}, {m}, {ph}",
+            "mov {lo}, #1",
+            "lsl {t}, {lo}, {k}",
+            "adds {pl}, {pl}, {t}",
+            "sub {hi}, {k}, #32",
+            "lsl {t}, {lo}, {hi}",
+            "adc {ph}, {ph}, {t}",
+            "add {k}, {k}, #1",
+            "rsb {t}, {k}, #32",
+            "lsl {m}, {ph}, {t}",
+            "lsr {t}, {pl}, {k}",
+            "orr {m}, {m}, {t}",
+            "subs {t}, {k}, #32",
+            "it gt",
+            "asrgt {m}, {ph}, {t}",
+            "asr {t}, {ph}, {k}",
+            "cmp {t}, {m}, asr #31",
+            "beq 2f",
+            "asr {t}, {t}, #31",
+            "eor {m}, {t}, #0x80000000",
+            "mvn {m}, {m}",
+            "2:",
+            "str {m}, [{dst}], #4",
+            "cmp {src}, {end}",
+            "bne 1b",
+            src = inout(reg) base => _,
+            dst = inout(reg) base => _,
+            mp = inout(reg) multiplier.as_ptr() => _,
+            sp = inout(reg) shift.as_ptr() => _,
+            end = in(reg) end,
+            lo = out(reg) _,
+            hi = out(reg) _,
+            m = out(reg) _,
+            k = out(reg) _,
+            pl = out(reg) _,
+            ph = out(reg) _,
+            t = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// Rows of [`crate::dense_i16`]'s buffer: the sums of this many output channels at a time.
+const CHUNK: usize = 32;
+
+/// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`dot_i16_panels`]) in a buffer
+/// of [`CHUNK`] rows left uninitialized (the kernel writes every row it hands on), requantized
+/// in place ([`requantize_s64_in_place`]); `false` (nothing done) if the operands do not suit
+/// the asm.
+#[inline(always)]
+pub(crate) fn dense_i16(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) -> bool {
+    let fits = groups > 0
+        && x.len() >= 2 * groups
+        && panels.len() >= bias.len().div_ceil(4) * groups
+        && word_aligned(x.as_ptr())
+        && word_aligned(panels.as_ptr());
+    if !fits {
+        return false;
+    }
+    let mut buf = [core::mem::MaybeUninit::<i64>::uninit(); CHUNK];
+    let chunks = bias
+        .chunks(CHUNK)
+        .zip(multiplier.chunks(CHUNK).zip(shift.chunks(CHUNK)));
+    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+        let rows = bias.len().next_multiple_of(4);
+        let first = k * (CHUNK / 4) * groups;
+        let sums = buf.as_mut_ptr().cast::<i64>();
+        let whole = bias.len() / 4;
+        if whole > 0 {
+            // SAFETY: panels `first / groups ..` hold `whole` panels (checked above, `panels`
+            // covers every panel of `bias`); `4 * whole <= CHUNK` rows of `bias` and `buf`.
+            unsafe {
+                panels_i16(
+                    panels.as_ptr().wrapping_add(first),
+                    groups,
+                    x.as_ptr(),
+                    bias.as_ptr(),
+                    sums,
+                    whole,
+                )
+            };
+        }
+        if let Some(rest) = bias.get(4 * whole..).filter(|r| !r.is_empty()) {
+            let mut padded = [0i64; 4];
+            for (p, &b) in padded.iter_mut().zip(rest) {
+                *p = b;
+            }
+            // SAFETY: the chunk's last panel is within `panels`; rows `4 * whole .. rows <=
+            // CHUNK` of `buf`.
+            unsafe {
+                panels_i16(
+                    panels.as_ptr().wrapping_add(first + whole * groups),
+                    groups,
+                    x.as_ptr(),
+                    padded.as_ptr(),
+                    sums.wrapping_add(4 * whole),
+                    1,
+                )
+            };
+        }
+        // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial
+        // one); as i32 words they are `2 * rows` initialized words, word aligned.
+        let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
+        requantize_s64_in_place(words, multiplier, shift);
+        out(words.get(..bias.len()).unwrap_or_default());
+    }
+    true
 }

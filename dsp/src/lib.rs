@@ -56,6 +56,97 @@ pub fn dot_i16(panel: &[GroupI16], x: &[i16], half: usize, acc: &mut [i64; 2]) {
     portable::dot_i16(panel, x, half, acc);
 }
 
+/// int16 weights and inputs, i64 sums, every row of a layer's panels: with `groups` groups to
+/// a panel, `sums[r] = bias[r] + sum_g sum_j w[r / 4][g][r % 4][j] * x[2g + j]` for every `r <
+/// sums.len()` (`bias[r]` read as 0 past its end), two rows per pass over `x`. Exact.
+#[inline]
+pub fn dot_i16_panels(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    bias: &[i64],
+    sums: &mut [i64],
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    if arm::dot_i16_panels(panels, groups, x, bias, sums) {
+        return;
+    }
+    start_from(sums, bias);
+    each_pair(panels, groups, sums, |panel, half, acc| {
+        dot_i16(panel, x, half, acc)
+    });
+}
+
+/// A dense int16 layer's channels, up to 32 at a time: for every output channel `o <
+/// bias.len()` its sum `bias[o] + sum_g sum_j w[o / 4][g][o % 4][j] * x[2g + j]` ([`dot_i16_panels`])
+/// requantized ([`requantize_s64_in_place`] with `multiplier[o]`, `shift[o]`); `out` takes the
+/// values in channel order, a chunk at a time.
+#[inline(always)]
+pub fn dense_i16(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i64], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    if arm::dense_i16(panels, groups, x, channels, &mut out) {
+        return;
+    }
+    portable::dense_i16(panels, groups, x, channels, &mut out);
+}
+
+/// `sums[r] = bias[r]`, 0 past the end of `bias`.
+#[inline(always)]
+fn start_from(sums: &mut [i64], bias: &[i64]) {
+    for (r, s) in sums.iter_mut().enumerate() {
+        *s = bias.get(r).copied().unwrap_or(0);
+    }
+}
+
+/// Runs `pair(panel, half, acc)` for every pair of rows of `sums` (the last may hold one row),
+/// with the pair's panel (`groups` groups of `panels`, those it holds) and sums.
+#[inline(always)]
+fn each_pair<G>(
+    panels: &[G],
+    groups: usize,
+    sums: &mut [i64],
+    mut pair: impl FnMut(&[G], usize, &mut [i64; 2]),
+) {
+    for (p, rows) in sums.chunks_mut(4).enumerate() {
+        let end = ((p + 1) * groups).min(panels.len());
+        let panel = panels.get((p * groups).min(end)..end).unwrap_or_default();
+        for (half, rows) in rows.chunks_mut(2).enumerate() {
+            let mut acc = [0; 2];
+            for (a, &s) in acc.iter_mut().zip(rows.iter()) {
+                *a = s;
+            }
+            pair(panel, half, &mut acc);
+            for (s, a) in rows.iter_mut().zip(acc) {
+                *s = a;
+            }
+        }
+    }
+}
+
+/// Requantizes i64 sums in place, CMSIS-NN's `arm_nn_requantize_s64` for every channel inside
+/// the policy decoder's bounds: `words` holds the sums as little-endian `(low, high)` word
+/// pairs (an `[i64]` cast to `[i32]`); for every `i < n = min(words.len() / 2,
+/// multiplier.len(), shift.len())`, in increasing `i`, sum `i` becomes `words[i] = clamp((sum *
+/// m15 + 2^(k - 1)) >> k)` with `m15 = min((multiplier[i] + 2^15) >> 16, 2^15 - 1)` (the Q31
+/// multiplier rounded to Q15), `k = 15 - shift[i]`, the product and sum wrapping in 64 bits and
+/// the result saturated to i32. For `multiplier >= 0`, `shift` in `[-31, 14]` and `|sum| <
+/// 2^47` that is `arm_nn_requantize_s64` with saturation; outside, `k - 1` is taken as
+/// `clamp(14 - shift, 0, 63)` and shifts of 32 bits or more give 0 (or the sign), as ARM's
+/// register shifts do, so that both implementations give the same bits for every input.
+#[inline]
+pub fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    arm::requantize_s64_in_place(words, multiplier, shift);
+    #[cfg(not(all(feature = "cortex-m4f", target_arch = "arm")))]
+    portable::requantize_s64_in_place(words, multiplier, shift);
+}
+
 /// int8 weights, int16 inputs, i32 sums, all four rows: `acc[r] = acc[r] + sum_g sum_j w[g][r][j]
 /// * x[4g + order[j]]` (two's complement, wrapping; `order = [0, 2, 1, 3]`).
 #[inline]

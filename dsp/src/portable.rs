@@ -79,6 +79,103 @@ pub fn dot_i8_i64(panel: &[GroupI8], x: &[i16], half: usize, acc: &mut [i64; 2])
     }
 }
 
+/// See [`crate::dot_i16_panels`].
+#[inline]
+pub fn dot_i16_panels(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    bias: &[i64],
+    sums: &mut [i64],
+) {
+    crate::start_from(sums, bias);
+    crate::each_pair(panels, groups, sums, |panel, half, acc| {
+        dot_i16(panel, x, half, acc)
+    });
+}
+
+/// See [`crate::dense_i16`].
+#[inline]
+pub fn dense_i16(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) {
+    const CHUNK: usize = 32;
+    let chunks = bias
+        .chunks(CHUNK)
+        .zip(multiplier.chunks(CHUNK).zip(shift.chunks(CHUNK)));
+    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+        let mut sums = [0i64; CHUNK];
+        let rows = bias.len().next_multiple_of(4);
+        let panels = panels.get(k * (CHUNK / 4) * groups..).unwrap_or_default();
+        let Some(sums) = sums.get_mut(..rows) else {
+            return;
+        };
+        dot_i16_panels(panels, groups, x, bias, sums);
+        // The sums as the little-endian word pairs the requantization takes.
+        let mut words = [0i32; 2 * CHUNK];
+        for (w, &s) in words.chunks_exact_mut(2).zip(sums.iter()) {
+            w.copy_from_slice(&[s as i32, (s >> 32) as i32]);
+        }
+        requantize_s64_in_place(&mut words, multiplier, shift);
+        out(words.get(..bias.len()).unwrap_or_default());
+    }
+}
+
+/// `x << n` as an ARM register shift does it: the amount's low byte, 0 from 32 on.
+#[inline(always)]
+fn lsl(x: u32, n: u32) -> u32 {
+    x.checked_shl(n & 255).unwrap_or(0)
+}
+
+/// `x >> n` (logical) as an ARM register shift does it.
+#[inline(always)]
+fn lsr(x: u32, n: u32) -> u32 {
+    x.checked_shr(n & 255).unwrap_or(0)
+}
+
+/// `x >> n` (arithmetic) as an ARM register shift does it: the sign from 32 on.
+#[inline(always)]
+fn asr(x: i32, n: u32) -> i32 {
+    x.checked_shr(n & 255).unwrap_or(x >> 31)
+}
+
+/// See [`crate::requantize_s64_in_place`].
+#[inline]
+pub fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
+    for (i, (&m, &sh)) in multiplier.iter().zip(shift).take(n).enumerate() {
+        let (Some(&lo), Some(&hi)) = (words.get(2 * i), words.get(2 * i + 1)) else {
+            return;
+        };
+        let m15 = ((m as u32).wrapping_add(0x8000) >> 16).min(0x7FFF);
+        let k1 = 14i32.wrapping_sub(sh).clamp(0, 63) as u32;
+        let p = u64::from(lo as u32) * u64::from(m15);
+        let ph = ((p >> 32) as u32).wrapping_add((hi as u32).wrapping_mul(m15));
+        let (pl, carry) = (p as u32).overflowing_add(lsl(1, k1));
+        let ph = ph
+            .wrapping_add(lsl(1, k1.wrapping_sub(32)))
+            .wrapping_add(u32::from(carry));
+        let k = k1 + 1;
+        let mut r = lsl(ph, 32u32.wrapping_sub(k)) | lsr(pl, k);
+        if k > 32 {
+            r = asr(ph as i32, k - 32) as u32;
+        }
+        let high = asr(ph as i32, k);
+        let value = if high == (r as i32) >> 31 {
+            r as i32
+        } else {
+            (high >> 31) ^ 0x7FFF_FFFF
+        };
+        if let Some(w) = words.get_mut(i) {
+            *w = value;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

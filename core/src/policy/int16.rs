@@ -291,14 +291,34 @@ impl<'a> DenseInt16<'a> {
     }
 
     /// `y[o] = act(requantize_s64(acc[o], multiplier[o], shift[o]))` for every output channel
-    /// `o` that `y` has, two channels per pass over `x` (the panel's rows 0-1,
-    /// then 2-3).
+    /// `o` that `y` has, two channels per pass over `x`.
     #[inline(always)]
     fn channels_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
         match self.weights {
             Weights::I8(panels) => self.pairs(panels, x, rlfc_dsp::dot_i8_i64, y, act),
-            Weights::I16(panels) => self.pairs(panels, x, rlfc_dsp::dot_i16, y, act),
+            Weights::I16(panels) => self.chunks(panels, x, y, act),
         }
+    }
+
+    /// [`Self::channels_into`] for int16 weights: the requantized values of a chunk of channels
+    /// at a time ([`rlfc_dsp::dense_i16`]), then their activation.
+    #[inline(always)]
+    fn chunks<T>(&self, panels: &[GroupI16], x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
+        let groups = WeightWidth::I16.panels(self.desc).groups();
+        let n = y.len().min(self.desc.outputs as usize);
+        let Some(y) = y.get_mut(..n) else { return };
+        let mut buf = None;
+        let x = whole_blocks(x, &mut buf);
+        let mut y = y.iter_mut();
+        let channels = (
+            self.bias.get(..n).unwrap_or_default(),
+            [self.multiplier, self.shift],
+        );
+        rlfc_dsp::dense_i16(panels, groups, x, channels, |values| {
+            for (y, &v) in (&mut y).zip(values) {
+                *y = act(v);
+            }
+        });
     }
 
     /// The panels whose four rows are all outputs, then the last panel's rows that are.
@@ -579,6 +599,46 @@ mod tests {
         }
         assert_eq!(Q32::new(-1, -8), None);
         assert_eq!(Q32::new(1, 0), None);
+    }
+
+    #[test]
+    fn the_layers_requantization_is_requantize_s64_inside_the_decoders_bounds() {
+        let mut state = 0x6A09_E667_F3BC_C908_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let bound = 1i64 << 47;
+        let edges = [-bound, -(1 << 42), -1, 0, 1, 1 << 42, bound - 1];
+        for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
+            let mut sums = [0i64; 64];
+            let mut multipliers = [0i32; 64];
+            for round in 0..500 {
+                for (k, (sum, m)) in sums.iter_mut().zip(&mut multipliers).enumerate() {
+                    let r = next();
+                    *m = match k % 4 {
+                        0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
+                        1 => (r >> 40) as i32 & 0x7FFF,
+                        _ => (r >> 33) as i32,
+                    };
+                    *sum = match (round + k) % 55 {
+                        j @ 0..7 => edges[j],
+                        j => (next() as i64) >> (j + 9),
+                    };
+                }
+                let want: std::vec::Vec<i32> = sums
+                    .iter()
+                    .zip(&multipliers)
+                    .map(|(&v, &m)| requantize_s64(v, m, shift))
+                    .collect();
+                let mut words = sums;
+                let words: &mut [i32] = bytemuck::cast_slice_mut(&mut words);
+                rlfc_dsp::requantize_s64_in_place(words, &multipliers, &[shift; 64]);
+                assert_eq!(&words[..64], &want[..], "shift {shift}");
+            }
+        }
     }
 
     #[test]

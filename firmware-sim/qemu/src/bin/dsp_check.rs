@@ -1,7 +1,7 @@
 //! The DSP kernels' check on the device: `rlfc_dsp`'s functions (the Cortex-M4F asm for whole
 //! blocks, the portable code for the rest) against `rlfc_dsp::portable` alone, on random panels,
 //! inputs and accumulators of every length from 0 to 67 inputs, both halves and both alignments
-//! of the input. Prints `dsp ok CASES` and exits successfully, or prints how many cases of each
+//! of the input, the int16 layer loop over 0 to 3 whole panels and the int16 dense layer, and the i64 requantization on operands in and out of the decoder's bounds. Prints `dsp ok CASES` and exits successfully, or prints how many cases of each
 //! kernel differ and exits with a failure (`rlfc_firmware_sim::run_dsp_check` runs it).
 #![no_std]
 #![no_main]
@@ -40,18 +40,32 @@ impl Rng {
     }
 }
 
+/// An `out` for the layer kernels that stores the values in channel order into `values`.
+fn collect<T: Copy>(values: &mut [T]) -> impl FnMut(&[T]) + '_ {
+    let mut at = 0;
+    move |part| {
+        for &v in part {
+            if let Some(s) = values.get_mut(at) {
+                *s = v;
+            }
+            at += 1;
+        }
+    }
+}
+
 #[cortex_m_rt::entry]
 fn main() -> ! {
     let mut rng = Rng(0x1234_5678);
     let mut f32_panel = Aligned([[0.0f32; 4]; MAX_INPUTS]);
     let mut f32_x = Aligned([0.0f32; MAX_INPUTS + 1]);
-    let mut i16_panel = Aligned([[[0i16; 2]; 4]; MAX_INPUTS.div_ceil(2)]);
+    let mut i16_panel = Aligned([[[0i16; 2]; 4]; 3 * MAX_INPUTS.div_ceil(2)]);
     let mut i8_panel = Aligned([[[0i8; 4]; 4]; MAX_INPUTS.div_ceil(4)]);
     // One more input than the longest case, so that the input may also start at an odd index
     // (2-byte aligned: the asm must leave it to the portable code).
     let mut x = Aligned([0i16; MAX_INPUTS + 2]);
-    // Cases that differ: f32, i16, i8 with i64 sums, i8 with i32 sums.
-    let mut differ = [0u32; 4];
+    // Cases that differ: f32, i16, i8 with i64 sums, i8 with i32 sums, the i64 requantization,
+    // the int16 layer loop, the int16 dense layer.
+    let mut differ = [0u32; 7];
     for _ in 0..CASES {
         let inputs = rng.below(MAX_INPUTS as u32 + 1);
         let offset = rng.below(2);
@@ -103,19 +117,70 @@ fn main() -> ! {
         rlfc_dsp::dot_i8_i32(panel, x, &mut a);
         portable::dot_i8_i32(panel, x, &mut b);
         differ[3] += u32::from(a != b);
+
+        // The requantization over every kind of operand: sums of 0 to 64 bits, multipliers and
+        // shifts in and out of the decoder's bounds.
+        let n = rng.below(17);
+        let mut words = Aligned([0i32; 34]);
+        let (mut multiplier, mut shift) = ([0i32; 17], [0i32; 17]);
+        for k in 0..n {
+            let bits = rng.below(64) as u32;
+            let sum = ((u64::from(rng.next()) << 32 | u64::from(rng.next())) as i64) >> bits;
+            words.0[2 * k] = sum as i32;
+            words.0[2 * k + 1] = (sum >> 32) as i32;
+            multiplier[k] = rng.next() as i32 >> rng.below(32);
+            shift[k] = match rng.below(4) {
+                0 => rng.next() as i32,
+                _ => rng.below(50) as i32 - 33,
+            };
+        }
+        let (mut a, mut b) = (Aligned(words.0), Aligned(words.0));
+        rlfc_dsp::requantize_s64_in_place(&mut a.0[..2 * n], &multiplier[..n], &shift[..n]);
+        portable::requantize_s64_in_place(&mut b.0[..2 * n], &multiplier[..n], &shift[..n]);
+        differ[4] += u32::from(a.0 != b.0);
+
+        // The int16 layer loop: 0 to 3 whole panels over the same input.
+        let groups = inputs.div_ceil(2);
+        let count = rng.below(4);
+        let start: [i64; 12] = core::array::from_fn(|_| ((rng.next() as i32) as i64) << rng.below(9));
+        let panels: &[GroupI16] = &i16_panel.0[..count * groups];
+        // Biases for all rows but 0 to 3 of the last panel.
+        let rows = (4 * count).saturating_sub(rng.below(4));
+        let (mut a, mut b) = ([0i64; 12], [0i64; 12]);
+        let sums = rows.next_multiple_of(4);
+        rlfc_dsp::dot_i16_panels(panels, groups, x, &start[..rows], &mut a[..sums]);
+        portable::dot_i16_panels(panels, groups, x, &start[..rows], &mut b[..sums]);
+        differ[5] += u32::from(a != b);
+
+        // The int16 dense layer: the same panels and input, 0 to 12 channels, multipliers and
+        // shifts in the decoder's bounds.
+        let (mut multiplier, mut shift) = ([0i32; 12], [0i32; 12]);
+        for (m, s) in multiplier.iter_mut().zip(&mut shift) {
+            *m = (rng.next() >> 1) as i32;
+            *s = rng.below(46) as i32 - 31;
+        }
+        let channels = (&start[..rows], [&multiplier[..rows], &shift[..rows]]);
+        let (mut a, mut b) = ([0i32; 12], [0i32; 12]);
+        rlfc_dsp::dense_i16(panels, groups, x, channels, collect(&mut a));
+        portable::dense_i16(panels, groups, x, channels, collect(&mut b));
+        differ[6] += u32::from(a != b);
     }
-    if differ == [0; 4] {
+    if differ == [0; 7] {
         hprintln!("dsp ok {}", CASES);
         debug::exit(debug::EXIT_SUCCESS);
     } else {
-        let [f, i16, i8_64, i8_32] = differ;
+        let [f, i16, i8_64, i8_32, requantize, layer, dense] = differ;
         hprintln!(
-            "dsp differs: of {} cases per kernel, f32 {}, i16 {}, i8 i64 {}, i8 i32 {}",
+            "dsp differs: of {} cases per kernel, f32 {}, i16 {}, i8 i64 {}, i8 i32 {}, \
+             requantize {}, i16 layer {}, i16 dense {}",
             CASES,
             f,
             i16,
             i8_64,
-            i8_32
+            i8_32,
+            requantize,
+            layer,
+            dense
         );
         debug::exit(debug::EXIT_FAILURE);
     }
