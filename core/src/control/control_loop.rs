@@ -265,6 +265,12 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlLoop<C,
     }
 
     fn check_observation(&self) -> Option<SafeReason> {
+        let limit = self.config.obs_limit;
+        // One pass when all is well: with a finite limit, `|x| <= limit` fails for every NaN,
+        // infinity and value out of range.
+        if limit.is_finite() && self.obs.iter().all(|x| x.abs() <= limit) {
+            return None;
+        }
         if self.obs.iter().any(|x| !x.is_finite()) {
             Some(SafeReason::NonFiniteObservation)
         } else if self.obs.iter().any(|x| x.abs() > self.config.obs_limit) {

@@ -1,17 +1,15 @@
 //! The control firmware: the link-driven control loop.
 
-use heapless::Vec;
-
 use crate::control::{
     Actuators, ControlLoop, Controller, LoopConfig, SafeAction, SensorFault, Sensors,
 };
 use crate::link::{
-    Action, ActionSource, Config, ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats,
-    MAX_ACT, MAX_FRAME, MAX_OBS, Message, Mode, ObservationView, PROTOCOL_VERSION, SeqEvent,
-    SeqTracker, Stats, Tick, decode_message,
+    ActionSource, Config, ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats, MAX_ACT,
+    MAX_OBS, Message, Mode, ObservationView, PROTOCOL_VERSION, SeqEvent, SeqTracker, Stats, Tick,
+    decode_message, encode_action_frame, read_tick,
 };
 
-use super::{Board, Firmware, ServiceTimer, send, ticks_from_us};
+use super::{Board, Firmware, ServiceTimer, TxBuffer, send, ticks_from_us};
 
 /// The firmware of a controller board: it decodes frames as their bytes arrive, keeps the
 /// newest observation, and at every [`Tick`] runs one [`ControlLoop`] step on it and sends
@@ -35,7 +33,7 @@ pub struct ControlFirmware<C, const OBS: usize, const ACT: usize> {
     fixed_point: bool,
     service: ServiceTimer,
     /// The reply frame being written.
-    tx: [u8; MAX_FRAME],
+    tx: TxBuffer,
 }
 
 /// An observation received.
@@ -54,7 +52,9 @@ impl<const OBS: usize> Latest<OBS> {
     };
 }
 
-/// A frame's content, as the firmware decodes it.
+/// A frame's content, as the firmware decodes it: small, so that the decoder's result moves in
+/// registers (a whole [`Message`], the size of its largest variant, is copied with `memcpy` at
+/// every move).
 enum Incoming {
     /// An observation, its values decoded into the free slot: its sequence number, sensor flag,
     /// and whether it has `OBS` values.
@@ -63,8 +63,10 @@ enum Incoming {
         sensor_fault: bool,
         fits: bool,
     },
-    /// Any other message.
-    Message(Message),
+    /// A tick.
+    Tick(Tick),
+    /// Any other message, decoded into the caller's slot.
+    Other,
 }
 
 /// The loop's view of the newest observation at a tick.
@@ -132,7 +134,7 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             latest: None,
             fixed_point,
             service: ServiceTimer::new(),
-            tx: [0; MAX_FRAME],
+            tx: TxBuffer::new(),
         }
     }
 
@@ -143,9 +145,10 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
         while !rest.is_empty() {
             // The slot the latest observation is not in.
             let free = &mut self.slots[usize::from(self.latest == Some(0))];
+            let mut other = None;
             let (frame, tail) = self.decoder.push_slice_with(rest, |payload| {
-                match ObservationView::read(payload) {
-                    Some(view) => view.map(|o| {
+                if let Some(view) = ObservationView::read(payload) {
+                    return view.map(|o| {
                         let fits = o.len() == OBS;
                         if fits {
                             o.copy_to(&mut free.values);
@@ -155,9 +158,13 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
                             sensor_fault: o.sensor_fault,
                             fits,
                         }
-                    }),
-                    None => decode_message(payload).map(Incoming::Message),
+                    });
                 }
+                if let Some(tick) = read_tick(payload) {
+                    return tick.map(Incoming::Tick);
+                }
+                other = decode_message(payload);
+                other.as_ref().map(|_| Incoming::Other)
             });
             rest = tail;
             match frame {
@@ -166,7 +173,12 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
                     sensor_fault,
                     fits,
                 })) => self.receive(seq, sensor_fault, fits),
-                Some(Ok(Incoming::Message(message))) => self.handle(message, board),
+                Some(Ok(Incoming::Tick(tick))) => self.tick(tick, board),
+                Some(Ok(Incoming::Other)) => {
+                    if let Some(message) = other {
+                        self.handle(message, board);
+                    }
+                }
                 _ => {}
             }
         }
@@ -191,7 +203,7 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             Message::Tick(tick) => self.tick(tick, board),
             Message::StatsRequest => {
                 let stats = self.stats(board);
-                send(board, &Message::Stats(stats), &mut self.tx);
+                send(board, &Message::Stats(stats), &mut self.tx.0);
             }
             _ => self.link.unexpected = self.link.unexpected.saturating_add(1),
         }
@@ -231,7 +243,7 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             fixed_point: self.fixed_point,
             status,
         };
-        send(board, &Message::Hello(hello), &mut self.tx);
+        send(board, &Message::Hello(hello), &mut self.tx.0);
     }
 
     /// Takes the observation just decoded into the free slot as the latest, unless it has the
@@ -274,20 +286,11 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
             None => ActionSource::Policy,
             Some(reason) => ActionSource::Safe(reason),
         };
-        let mut values = Vec::<f32, MAX_ACT>::new();
-        for &a in &staged.0 {
-            // ACT <= MAX_ACT is checked at compile time, so this never fails.
-            let _ = values.push(a);
+        // ACT <= MAX_ACT is checked at compile time and MAX_FRAME holds every message, so this
+        // never fails.
+        if let Ok(n) = encode_action_frame(tick.seq, source, &staged.0, &mut self.tx.0) {
+            board.write(self.tx.0.get(..n).unwrap_or_default());
         }
-        send(
-            board,
-            &Message::Action(Action {
-                seq: tick.seq,
-                source,
-                values,
-            }),
-            &mut self.tx,
-        );
         self.service.record(release, board.now());
     }
 
@@ -324,7 +327,8 @@ mod tests {
     use super::*;
     use crate::control::{Clock, SafeReason};
     use crate::firmware::tests::TestBoard;
-    use crate::link::{MAX_FRAME, Observation, encode_frame};
+    use crate::link::{Action, MAX_FRAME, Observation, encode_frame};
+    use heapless::Vec;
 
     struct Double;
     impl Controller<2, 1> for Double {

@@ -6,9 +6,9 @@ use rand_core::SeedableRng;
 use rand_pcg::Pcg32;
 
 use crate::link::{
-    ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats, MAX_FRAME, MAX_MDP_STATES,
-    MdpAction, MdpPolicy, MdpState, MdpStats, Message, Mode, PROTOCOL_VERSION, SeqEvent,
-    SeqTracker, Stats, Tick,
+    ConfigStatus, FRAME_CAPACITY, FrameDecoder, Hello, LinkStats, MAX_MDP_STATES, MdpAction,
+    MdpPolicy, MdpState, MdpStats, Message, Mode, PROTOCOL_VERSION, SeqEvent, SeqTracker, Stats,
+    Tick,
 };
 use crate::tabular::{AgentOptions, MdpError, QValue, TabularAgent, UpdateRule};
 
@@ -24,7 +24,7 @@ pub fn online_options() -> AgentOptions {
     }
 }
 
-use super::{Board, Firmware, ServiceTimer, send};
+use super::{Board, Firmware, ServiceTimer, TxBuffer, send};
 
 /// The firmware of a learning board: a [`TabularAgent`] learning online from the plant's
 /// frames, with a [`Pcg32`] for exploration seeded by the session's `Config`.
@@ -59,7 +59,7 @@ pub struct MdpFirmware<const MAX_STATES: usize, const MAX_ACTIONS: usize, V = f3
     stats: MdpStats,
     service: ServiceTimer,
     /// The reply frame being written.
-    tx: [u8; MAX_FRAME],
+    tx: TxBuffer,
 }
 
 impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
@@ -89,7 +89,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             open: false,
             stats: MdpStats::default(),
             service: ServiceTimer::new(),
-            tx: [0; MAX_FRAME],
+            tx: TxBuffer::new(),
         })
     }
 
@@ -133,7 +133,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             fixed_point: core::any::type_name::<V>() != "f32",
             status,
         };
-        send(board, &Message::Hello(hello), &mut self.tx);
+        send(board, &Message::Hello(hello), &mut self.tx.0);
     }
 
     fn receive(&mut self, state: MdpState) {
@@ -168,7 +168,7 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue>
             transition: answer.map(|(t, _)| t),
             action: answer.map_or(0, |(_, a)| a),
         };
-        send(board, &Message::MdpAction(reply), &mut self.tx);
+        send(board, &Message::MdpAction(reply), &mut self.tx.0);
         self.service.record(start, board.now());
     }
 
@@ -263,11 +263,11 @@ impl<const MAX_STATES: usize, const MAX_ACTIONS: usize, V: QValue> Firmware
                 Message::Tick(tick) => self.tick(tick, board),
                 Message::MdpPolicyRequest => {
                     let policy = self.policy();
-                    send(board, &Message::MdpPolicy(policy), &mut self.tx);
+                    send(board, &Message::MdpPolicy(policy), &mut self.tx.0);
                 }
                 Message::StatsRequest => {
                     let stats = self.stats(board);
-                    send(board, &Message::Stats(stats), &mut self.tx);
+                    send(board, &Message::Stats(stats), &mut self.tx.0);
                 }
                 _ => self.link.unexpected = self.link.unexpected.saturating_add(1),
             }

@@ -47,6 +47,17 @@ fn send(board: &mut impl Board, message: &Message, frame: &mut [u8; MAX_FRAME]) 
     }
 }
 
+/// The buffer a firmware writes its reply frames in, word-aligned: a board that copies a frame
+/// out (to a DMA buffer, or RAM in the period firmware) then copies whole words from the start.
+#[repr(C, align(4))]
+struct TxBuffer([u8; MAX_FRAME]);
+
+impl TxBuffer {
+    const fn new() -> Self {
+        Self([0; MAX_FRAME])
+    }
+}
+
 /// `us` microseconds in ticks of a `hz` clock, rounded down.
 fn ticks_from_us(us: u32, hz: u32) -> u64 {
     u64::from(us) * u64::from(hz) / 1_000_000

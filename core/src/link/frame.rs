@@ -16,7 +16,9 @@
 //! of 6 on frames this short detects every error of up to 5 bits, and a random corruption with
 //! probability `1 - 2^-32`.
 
-use super::message::{MAX_OBS, Message, Observation};
+use crate::control::SafeReason;
+
+use super::message::{ActionSource, MAX_ACT, MAX_OBS, Message, Observation, Tick};
 
 /// Bytes of the CRC at the end of the decoded payload.
 pub const CRC_LEN: usize = 4;
@@ -34,9 +36,16 @@ pub const MAX_FRAME: usize = MAX_ENCODED + 2;
 /// first).
 const CRC32C_REFLECTED: u32 = 0x82F6_3B78;
 
-/// `CRC32C_TABLE[k][b]`: the CRC register contribution of byte `b` followed by `k` zero bytes
-/// (slicing by 4: four table lookups per 32-bit word). 4 KiB, in flash on the device.
-static CRC32C_TABLE: [[u32; 256]; 4] = crc32c_tables();
+/// `CRC32C_Tk[b]`: the CRC register contribution of byte `b` followed by `k` zero bytes
+/// (slicing by 4: four table lookups per 32-bit word). 4 KiB, in flash on the device. Four
+/// statics rather than one array of four: each then gets a base register of its own in the
+/// word loop, and a lookup is one load with a scaled index (not an add and a load at a
+/// constant offset from one base).
+static CRC32C_T0: [u32; 256] = CRC32C_TABLES[0];
+static CRC32C_T1: [u32; 256] = CRC32C_TABLES[1];
+static CRC32C_T2: [u32; 256] = CRC32C_TABLES[2];
+static CRC32C_T3: [u32; 256] = CRC32C_TABLES[3];
+const CRC32C_TABLES: [[u32; 256]; 4] = crc32c_tables();
 
 const fn crc32c_tables() -> [[u32; 256]; 4] {
     let mut t = [[0u32; 256]; 4];
@@ -71,19 +80,37 @@ const fn crc32c_tables() -> [[u32; 256]; 4] {
 /// The CRC-32C register (initial value `0xFFFFFFFF`, no final XOR) after `bytes`, from `crc`.
 #[inline]
 fn crc32c_update(mut crc: u32, bytes: &[u8]) -> u32 {
-    let [t0, t1, t2, t3] = &CRC32C_TABLE;
     let (words, tail) = bytes.as_chunks::<4>();
     for word in words {
-        let x = crc ^ u32::from_le_bytes(*word);
-        crc = t3[(x & 0xFF) as usize]
-            ^ t2[((x >> 8) & 0xFF) as usize]
-            ^ t1[((x >> 16) & 0xFF) as usize]
-            ^ t0[(x >> 24) as usize];
+        crc = crc32c_word(crc, u32::from_le_bytes(*word));
     }
     for &b in tail {
-        crc = t0[((crc ^ u32::from(b)) & 0xFF) as usize] ^ (crc >> 8);
+        crc = crc32c_byte(crc, b);
     }
     crc
+}
+
+/// The register after the 4 bytes of `word` (little-endian) from `crc`: slicing by 4.
+#[inline(always)]
+fn crc32c_word(crc: u32, word: u32) -> u32 {
+    let x = crc ^ word;
+    CRC32C_T3[(x & 0xFF) as usize]
+        ^ CRC32C_T2[((x >> 8) & 0xFF) as usize]
+        ^ CRC32C_T1[((x >> 16) & 0xFF) as usize]
+        ^ CRC32C_T0[(x >> 24) as usize]
+}
+
+/// The register after one byte from `crc`.
+#[inline(always)]
+fn crc32c_byte(crc: u32, byte: u8) -> u32 {
+    CRC32C_T0[((crc ^ u32::from(byte)) & 0xFF) as usize] ^ (crc >> 8)
+}
+
+/// Whether any of the 4 bytes of `word` is zero: `b - 1` sets bit 7 of a byte with bit 7 clear
+/// only when `b` is zero or a borrow comes from a zero byte below it.
+#[inline(always)]
+fn has_zero_byte(word: u32) -> bool {
+    word.wrapping_sub(0x0101_0101) & !word & 0x8080_8080 != 0
 }
 
 /// CRC-32C (Castagnoli) of `bytes`: the CRC at the end of every frame's payload.
@@ -197,6 +224,12 @@ pub fn encode_frame(message: &Message, out: &mut [u8]) -> Result<usize, EncodeEr
         Err(_) if room == MAX_PAYLOAD => return Err(EncodeError::PayloadTooLong),
         Err(_) => return Err(EncodeError::BufferTooSmall),
     };
+    seal_frame(out, used)
+}
+
+/// Makes the `used` payload bytes at `out[2..]` a frame: appends their CRC, stuffs, and writes
+/// the delimiters; the frame's length.
+fn seal_frame(out: &mut [u8], used: usize) -> Result<usize, EncodeError> {
     let end = 2 + used + CRC_LEN;
     let crc = crc32c(out.get(2..2 + used).ok_or(EncodeError::BufferTooSmall)?);
     out.get_mut(2 + used..end)
@@ -301,12 +334,22 @@ pub const FRAME_CAPACITY: usize = MAX_ENCODED;
 /// message or why the run was rejected. Any byte stream is fine: nothing panics, nothing
 /// allocates, and every bad run is counted once in [`FrameDecoder::stats`].
 ///
-/// The stuffing is undone as the bytes arrive (the buffer holds the decoded payload and CRC), so
-/// a frame costs one pass over its bytes and one over its payload (the CRC check).
+/// The stuffing is undone and the CRC computed as the bytes arrive, four at a time within a
+/// COBS group (the buffer holds the decoded payload and CRC): a frame costs one pass over its
+/// bytes.
 #[derive(Clone, Debug)]
 pub struct FrameDecoder<const CAP: usize = FRAME_CAPACITY> {
     /// The decoded bytes of the frame so far (payload, then CRC).
     buf: [u8; CAP],
+    run: Run,
+    stats: FrameStats,
+}
+
+/// Where the decoder is in the current run of bytes (copied to locals while a slice is fed, so
+/// that it stays in registers).
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    /// Decoded bytes in the buffer.
     len: usize,
     /// Stuffed bytes received since the last delimiter (a run of more than `CAP` is oversize).
     stuffed: usize,
@@ -315,7 +358,98 @@ pub struct FrameDecoder<const CAP: usize = FRAME_CAPACITY> {
     /// The current group ends in a zero (its code was below `0xFF`); written when another
     /// group follows, dropped at the end of the frame.
     zero: bool,
-    stats: FrameStats,
+    /// The CRC-32C register over the decoded bytes so far.
+    crc: u32,
+}
+
+impl Run {
+    const START: Self = Self {
+        len: 0,
+        stuffed: 0,
+        group: 0,
+        zero: false,
+        crc: !0,
+    };
+
+    /// Appends one decoded byte (within the buffer: `len <= stuffed <= CAP`).
+    #[inline]
+    fn emit(&mut self, buf: &mut [u8], byte: u8) {
+        if let Some(slot) = buf.get_mut(self.len) {
+            *slot = byte;
+            self.len += 1;
+            self.crc = crc32c_byte(self.crc, byte);
+        }
+    }
+
+    /// Appends `data` up to its first zero (a delimiter), adding it to the CRC, and returns
+    /// how many bytes it took: four at a time while a word holds no zero ([`copy_words`]), then
+    /// byte by byte.
+    #[inline]
+    fn copy_group_bytes(&mut self, buf: &mut [u8], data: &[u8]) -> usize {
+        let room = buf.get_mut(self.len..).unwrap_or_default();
+        let n = data.len().min(room.len());
+        let (data, room) = (
+            data.get(..n).unwrap_or_default(),
+            room.get_mut(..n).unwrap_or_default(),
+        );
+        let (mut crc, mut copied) = copy_words(self.crc, room, data);
+        let (room, data) = (
+            room.get_mut(copied..).unwrap_or_default(),
+            data.get(copied..).unwrap_or_default(),
+        );
+        for (slot, &b) in room.iter_mut().zip(data) {
+            if b == 0 {
+                break;
+            }
+            *slot = b;
+            crc = crc32c_byte(crc, b);
+            copied += 1;
+        }
+        self.crc = crc;
+        self.len += copied;
+        copied
+    }
+
+    /// The result of a non-empty run closed at a delimiter, `CAP` the buffer's size.
+    fn finish<T, const CAP: usize>(
+        self,
+        buf: &[u8],
+        decode: impl FnOnce(&[u8]) -> Option<T>,
+    ) -> Result<T, FrameError> {
+        if self.stuffed > CAP {
+            Err(FrameError::Oversize)
+        } else if self.group != 0 || self.len < CRC_LEN {
+            Err(FrameError::Cobs)
+        } else if self.crc == CRC32C_RESIDUE {
+            decode(buf.get(..self.len - CRC_LEN).unwrap_or_default()).ok_or(FrameError::Decode)
+        } else {
+            Err(FrameError::Crc)
+        }
+    }
+}
+
+/// Copies `data` to `room` four bytes at a time up to the first word that holds a zero (or the
+/// end of either), adding them to the CRC register `crc`; the register and the bytes copied. A
+/// function of its own so that the four table addresses stay in registers (inlined into the
+/// decoder's loop, they were rebuilt at every word: 29 instructions a word against 21).
+#[inline(never)]
+fn copy_words(mut crc: u32, room: &mut [u8], data: &[u8]) -> (u32, usize) {
+    let mut copied = 0;
+    for (slot, word) in room
+        .as_chunks_mut::<4>()
+        .0
+        .iter_mut()
+        .zip(data.as_chunks::<4>().0)
+    {
+        let x = u32::from_le_bytes(*word);
+        if has_zero_byte(x) {
+            break;
+        }
+        *slot = *word;
+        crc = crc32c_word(crc, x);
+        copied += 4;
+    }
+    (crc, copied)
 }
 
 impl<const CAP: usize> Default for FrameDecoder<CAP> {
@@ -329,10 +463,7 @@ impl<const CAP: usize> FrameDecoder<CAP> {
     pub const fn new() -> Self {
         Self {
             buf: [0; CAP],
-            len: 0,
-            stuffed: 0,
-            group: 0,
-            zero: false,
+            run: Run::START,
             stats: FrameStats {
                 ok: 0,
                 oversize: 0,
@@ -362,100 +493,53 @@ impl<const CAP: usize> FrameDecoder<CAP> {
     /// [`FrameDecoder::push_slice`] with the decoding of the payload left to `decode`: it gets
     /// the postcard payload of each frame whose stuffing and CRC are intact, and returns what it
     /// made of it, or `None` for a payload that is not a valid message (counted as
-    /// [`FrameError::Decode`]). A firmware decodes its hot message in place this way
-    /// ([`ObservationView`]).
+    /// [`FrameError::Decode`]). A firmware decodes its hot messages in place this way
+    /// ([`ObservationView`], [`read_tick`]).
     pub fn push_slice_with<'b, T>(
         &mut self,
         bytes: &'b [u8],
-        mut decode: impl FnMut(&[u8]) -> Option<T>,
+        decode: impl FnOnce(&[u8]) -> Option<T>,
     ) -> (Option<Result<T, FrameError>>, &'b [u8]) {
+        let mut run = self.run;
         let mut rest = bytes;
         while let Some((&byte, tail)) = rest.split_first() {
             if byte == 0 {
-                if let Some(result) = self.finish(&mut decode) {
-                    return (Some(result), tail);
-                }
                 rest = tail;
-                continue;
-            }
-            if self.group == 0 {
-                // A code byte: the previous group's zero, then a group of `byte - 1` bytes.
-                self.stuffed += 1;
-                if self.stuffed <= CAP && self.zero {
-                    self.emit(0);
+                if run.stuffed == 0 {
+                    // An empty run (two delimiters in a row).
+                    continue;
                 }
-                self.group = byte - 1;
-                self.zero = byte != 0xFF;
+                let result = run.finish::<T, CAP>(&self.buf, decode);
+                self.run = Run::START;
+                self.stats.count(&result);
+                return (Some(result), rest);
+            }
+            if run.group == 0 {
+                // A code byte: the previous group's zero, then a group of `byte - 1` bytes.
+                run.stuffed += 1;
+                if run.stuffed <= CAP && run.zero {
+                    run.emit(&mut self.buf, 0);
+                }
+                run.group = byte - 1;
+                run.zero = byte != 0xFF;
                 rest = tail;
                 continue;
             }
             // Data bytes of the current group, up to its end, the input's end or a delimiter.
-            let take = usize::from(self.group).min(rest.len());
+            let take = usize::from(run.group).min(rest.len());
             let data = rest.get(..take).unwrap_or_default();
-            let used = if self.stuffed + take <= CAP {
-                self.copy_group_bytes(data)
+            let used = if run.stuffed + take <= CAP {
+                run.copy_group_bytes(&mut self.buf, data)
             } else {
                 // Oversize: only look for the delimiter.
                 data.iter().position(|&b| b == 0).unwrap_or(take)
             };
-            self.stuffed += used;
-            self.group -= used as u8;
+            run.stuffed += used;
+            run.group -= used as u8;
             rest = rest.get(used..).unwrap_or_default();
         }
+        self.run = run;
         (None, rest)
-    }
-
-    /// Appends one decoded byte (within the buffer: `len <= stuffed <= CAP`).
-    #[inline]
-    fn emit(&mut self, byte: u8) {
-        if let Some(slot) = self.buf.get_mut(self.len) {
-            *slot = byte;
-            self.len += 1;
-        }
-    }
-
-    /// Appends `data` up to its first zero (a delimiter) and returns how many bytes it took:
-    /// one pass that copies while it looks (short runs cost no call to `memcpy`).
-    #[inline]
-    fn copy_group_bytes(&mut self, data: &[u8]) -> usize {
-        let room = self.buf.get_mut(self.len..).unwrap_or_default();
-        let mut copied = 0;
-        for (slot, &b) in room.iter_mut().zip(data) {
-            if b == 0 {
-                break;
-            }
-            *slot = b;
-            copied += 1;
-        }
-        self.len += copied;
-        copied
-    }
-
-    /// Closes the current run at a delimiter: `None` for an empty run, else its result (counted).
-    fn finish<T>(
-        &mut self,
-        decode: impl FnOnce(&[u8]) -> Option<T>,
-    ) -> Option<Result<T, FrameError>> {
-        let (stuffed, group, len) = (self.stuffed, self.group, self.len);
-        (self.stuffed, self.group, self.zero, self.len) = (0, 0, false, 0);
-        if stuffed == 0 {
-            return None;
-        }
-        let result = if stuffed > CAP {
-            Err(FrameError::Oversize)
-        } else if group != 0 || len < CRC_LEN {
-            Err(FrameError::Cobs)
-        } else {
-            let body = self.buf.get(..len).unwrap_or_default();
-            if crc32c_update(!0, body) == CRC32C_RESIDUE {
-                let payload = body.get(..len - CRC_LEN).unwrap_or_default();
-                decode(payload).ok_or(FrameError::Decode)
-            } else {
-                Err(FrameError::Crc)
-            }
-        };
-        self.stats.count(&result);
-        Some(result)
     }
 
     /// Counters since creation or the last [`FrameDecoder::reset_stats`].
@@ -475,6 +559,9 @@ pub fn decode_message(payload: &[u8]) -> Option<Message> {
     if let Some(observation) = ObservationView::read(payload) {
         return observation.map(|o| Message::Observation(o.to_observation()));
     }
+    if let Some(tick) = read_tick(payload) {
+        return tick.map(Message::Tick);
+    }
     match postcard::take_from_bytes::<Message>(payload) {
         Ok((message, [])) => Some(message),
         _ => None,
@@ -483,6 +570,95 @@ pub fn decode_message(payload: &[u8]) -> Option<Message> {
 
 /// Variant index of [`Message::Observation`].
 const OBSERVATION_TAG: u32 = 2;
+
+/// Variant index of [`Message::Tick`].
+const TICK_TAG: u32 = 3;
+
+/// Variant index of [`Message::Action`].
+const ACTION_TAG: u8 = 4;
+
+/// A [`Message::Tick`] payload read without serde (the other frame of every control period):
+/// `None` when `payload` is another variant, `Some(None)` when it is a malformed tick.
+/// Accepts and rejects exactly what `postcard::take_from_bytes::<Message>` with an empty rest
+/// does (differential test below).
+pub fn read_tick(payload: &[u8]) -> Option<Option<Tick>> {
+    let mut rest = payload;
+    if varint(&mut rest, 32) != Some(u64::from(TICK_TAG)) {
+        return None;
+    }
+    let seq = varint(&mut rest, 32);
+    Some(
+        seq.filter(|_| rest.is_empty())
+            .map(|seq| Tick { seq: seq as u32 }),
+    )
+}
+
+/// Writes the frame of `Message::Action(Action { seq, source, values })` at the start of `out`
+/// and returns its length: the bytes [`encode_frame`] writes for that message (test below),
+/// without building the message or going through serde. `ACT <= MAX_ACT` is checked at compile
+/// time.
+pub fn encode_action_frame<const ACT: usize>(
+    seq: u32,
+    source: ActionSource,
+    values: &[f32; ACT],
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    const { assert!(ACT <= MAX_ACT, "an action has at most MAX_ACT values") };
+    let mut payload = Writer {
+        out: out.get_mut(2..).ok_or(EncodeError::BufferTooSmall)?,
+        at: 0,
+        fits: true,
+    };
+    payload.put([ACTION_TAG]);
+    let mut v = seq;
+    while v >= 0x80 {
+        payload.put([v as u8 | 0x80]);
+        v >>= 7;
+    }
+    payload.put([v as u8]);
+    match source {
+        ActionSource::Policy => payload.put([0]),
+        ActionSource::Safe(reason) => payload.put([
+            1,
+            match reason {
+                SafeReason::MissingObservation => 0,
+                SafeReason::SensorDropout => 1,
+                SafeReason::NonFiniteObservation => 2,
+                SafeReason::ObservationOutOfRange => 3,
+                SafeReason::NonFiniteAction => 4,
+            },
+        ]),
+    }
+    payload.put([ACT as u8]);
+    for value in values {
+        payload.put(value.to_le_bytes());
+    }
+    match payload {
+        Writer { at, fits: true, .. } => seal_frame(out, at),
+        _ => Err(EncodeError::BufferTooSmall),
+    }
+}
+
+/// Bytes written one field after the other into a buffer; `fits` turns false (and stays so)
+/// at the first that does not fit.
+struct Writer<'o> {
+    out: &'o mut [u8],
+    at: usize,
+    fits: bool,
+}
+
+impl Writer<'_> {
+    #[inline(always)]
+    fn put<const N: usize>(&mut self, bytes: [u8; N]) {
+        match self.out.get_mut(self.at..self.at + N) {
+            Some(slot) => {
+                slot.copy_from_slice(&bytes);
+                self.at += N;
+            }
+            None => self.fits = false,
+        }
+    }
+}
 
 /// A [`Message::Observation`] payload read in place: its fields, and its values still as bytes.
 ///
@@ -549,8 +725,23 @@ impl<'p> ObservationView<'p> {
     }
 
     /// Writes the values into `out` (as many as both have).
+    ///
+    /// Four values a step: an element-by-element loop is turned into a call to `memcpy`, which
+    /// on the Cortex-M4F copies from these unaligned bytes with shifts, about 3.5 instructions
+    /// a byte (against about 1 here).
     pub fn copy_to(&self, out: &mut [f32]) {
-        for (o, v) in out.iter_mut().zip(self.values) {
+        let n = out.len().min(self.values.len());
+        let out = out.get_mut(..n).unwrap_or_default();
+        let values = self.values.get(..n).unwrap_or_default();
+        let (out4, out_tail) = out.as_chunks_mut::<4>();
+        let (values4, values_tail) = values.as_chunks::<4>();
+        for (o, [v0, v1, v2, v3]) in out4.iter_mut().zip(values4) {
+            o[0] = f32::from_le_bytes(*v0);
+            o[1] = f32::from_le_bytes(*v1);
+            o[2] = f32::from_le_bytes(*v2);
+            o[3] = f32::from_le_bytes(*v3);
+        }
+        for (o, v) in out_tail.iter_mut().zip(values_tail) {
             *o = f32::from_le_bytes(*v);
         }
     }
@@ -1032,6 +1223,75 @@ mod tests {
                     "postcard decoded an observation the fast path did not recognize"
                 ),
             }
+        }
+
+        #[test]
+        fn tick_payloads_decode_as_postcard_decodes_them(
+            seq in any::<u32>(),
+            edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..3),
+            extra in proptest::collection::vec(any::<u8>(), 0..3),
+            cut in any::<usize>(),
+            long_tag in any::<bool>(),
+        ) {
+            // A well-formed tick, then edits, trailing bytes and a cut.
+            let mut payload = if long_tag { vec![0x83, 0x00] } else { vec![3u8] };
+            payload.extend(postcard::to_slice(&seq, &mut [0u8; 8]).unwrap().iter());
+            for (at, value) in edits {
+                let at = at % payload.len();
+                payload[at] = value;
+            }
+            payload.extend(extra);
+            payload.truncate(cut % (payload.len() + 1));
+            let reference = match postcard::take_from_bytes::<Message>(&payload) {
+                Ok((m, [])) => Some(m),
+                _ => None,
+            };
+            match read_tick(&payload) {
+                Some(got) => prop_assert_eq!(got.map(Message::Tick), reference),
+                None => prop_assert!(
+                    !matches!(reference, Some(Message::Tick(_))),
+                    "postcard decoded a tick the fast path did not recognize"
+                ),
+            }
+        }
+
+        #[test]
+        fn action_frames_are_the_bytes_encode_frame_writes(
+            seq in any::<u32>(),
+            source in 0usize..6,
+            bits in proptest::collection::vec(any::<u32>(), 8),
+        ) {
+            let reasons = [
+                SafeReason::MissingObservation,
+                SafeReason::SensorDropout,
+                SafeReason::NonFiniteObservation,
+                SafeReason::ObservationOutOfRange,
+                SafeReason::NonFiniteAction,
+            ];
+            let source = reasons.get(source).map_or(ActionSource::Policy, |&r| ActionSource::Safe(r));
+            let values: std::vec::Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();
+            fn check<const ACT: usize>(seq: u32, source: ActionSource, values: &[f32]) {
+                let values: [f32; ACT] = values[..ACT].try_into().unwrap();
+                let message = Message::Action(Action {
+                    seq,
+                    source,
+                    values: Vec::from_slice(&values).unwrap(),
+                });
+                let mut out = [0u8; MAX_FRAME];
+                let n = encode_action_frame(seq, source, &values, &mut out).unwrap();
+                assert_eq!(&out[..n], &frame(&message)[..], "{ACT} values");
+                // A buffer one byte short is refused, as encode_frame refuses it.
+                let mut short = vec![0u8; n - 1];
+                assert_eq!(
+                    encode_action_frame(seq, source, &values, &mut short),
+                    Err(EncodeError::BufferTooSmall)
+                );
+                assert_eq!(encode_frame(&message, &mut short), Err(EncodeError::BufferTooSmall));
+            }
+            check::<1>(seq, source, &values);
+            check::<2>(seq, source, &values);
+            check::<6>(seq, source, &values);
+            check::<8>(seq, source, &values);
         }
 
         #[test]

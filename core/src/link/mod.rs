@@ -9,7 +9,8 @@ mod sequence;
 
 pub use frame::{
     CRC_LEN, EncodeError, FRAME_CAPACITY, FrameDecoder, FrameError, FrameStats, MAX_ENCODED,
-    MAX_FRAME, MAX_PAYLOAD, ObservationView, crc32c, decode_message, encode_frame,
+    MAX_FRAME, MAX_PAYLOAD, ObservationView, crc32c, decode_message, encode_action_frame,
+    encode_frame, read_tick,
 };
 pub use message::{
     Action, ActionSource, Config, ConfigStatus, Hello, MAX_ACT, MAX_MDP_STATES, MAX_OBS, MdpAction,

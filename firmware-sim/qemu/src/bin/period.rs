@@ -40,12 +40,16 @@ impl Controller<OBS, ACT> for Net {
     }
 }
 
-/// The board's clock, and a serial port that keeps the last frame written in RAM.
+/// The board's clock, and a serial port that keeps the last frame written in RAM (a
+/// word-aligned buffer, as a DMA buffer would be).
 struct Memory<'a> {
     clock: &'a rlfc_qemu::Qemu,
-    sent: [u8; MAX_FRAME],
+    sent: Sent,
     sent_len: usize,
 }
+
+#[repr(C, align(4))]
+struct Sent([u8; MAX_FRAME]);
 
 impl Clock for Memory<'_> {
     fn hz(&self) -> u32 {
@@ -62,7 +66,7 @@ impl Serial for Memory<'_> {
     }
     fn write(&mut self, bytes: &[u8]) {
         let n = bytes.len().min(MAX_FRAME);
-        self.sent[..n].copy_from_slice(&bytes[..n]);
+        self.sent.0[..n].copy_from_slice(&bytes[..n]);
         self.sent_len = n;
     }
 }
@@ -100,7 +104,7 @@ fn main() -> ! {
     let mut firmware = ControlFirmware::<_, OBS, ACT>::new(Net(actor), FIXED_POINT);
     let mut board = Memory {
         clock: &clock,
-        sent: [0; MAX_FRAME],
+        sent: Sent([0; MAX_FRAME]),
         sent_len: 0,
     };
     let mut bytes = [0u8; MAX_FRAME];
@@ -161,7 +165,7 @@ fn main() -> ! {
             .max((obs_ticks + tick_ticks + edges).saturating_sub(forward));
 
         let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
-        for &b in &board.sent[..board.sent_len] {
+        for &b in &board.sent.0[..board.sent_len] {
             if let Some(Ok(Message::Action(a))) = decoder.push(b) {
                 for v in &a.values {
                     hprint!("{:08x} ", v.to_bits());
