@@ -265,11 +265,20 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlLoop<C,
     }
 
     fn check_observation(&self) -> Option<SafeReason> {
-        let limit = self.config.obs_limit;
         // One pass when all is well: with a finite limit, `|x| <= limit` fails for every NaN,
-        // infinity and value out of range.
-        if limit.is_finite() && self.obs.iter().all(|x| x.abs() <= limit) {
-            return None;
+        // infinity and value out of range. Compared as bits (for floats of the same sign, and
+        // NaN above infinity, their order), one instruction a value fewer than a float compare.
+        let limit = self.config.obs_limit;
+        if limit.is_finite() && limit >= 0.0 {
+            // `abs`: -0.0 is a limit too, whose bits have the sign set.
+            let limit_bits = limit.abs().to_bits();
+            if self
+                .obs
+                .iter()
+                .all(|x| x.to_bits() & 0x7FFF_FFFF <= limit_bits)
+            {
+                return None;
+            }
         }
         if self.obs.iter().any(|x| !x.is_finite()) {
             Some(SafeReason::NonFiniteObservation)
@@ -417,6 +426,47 @@ mod tests {
     impl Actuators<2> for Log {
         fn write(&mut self, action: &[f32; 2]) {
             self.0.push(*action);
+        }
+    }
+
+    #[test]
+    fn the_observation_check_names_the_same_reason_for_any_limit() {
+        // The reason the two plain checks give (any non-finite element first, then any beyond
+        // the limit), against what the step reports, for limits the bit compare handles and
+        // those it leaves to the plain checks.
+        let values = [
+            0.0,
+            -0.0,
+            10.0,
+            -10.0,
+            f32::from_bits(10.0f32.to_bits() + 1),
+            1e30,
+            f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            -f32::NAN,
+        ];
+        let limits = [10.0, 0.0, -0.0, -1.0, f32::MAX, f32::INFINITY, f32::NAN];
+        for &limit in &limits {
+            for &a in &values {
+                for &b in &values {
+                    let obs = [a, b];
+                    let expected = if obs.iter().any(|x| !x.is_finite()) {
+                        Some(SafeReason::NonFiniteObservation)
+                    } else if obs.iter().any(|x| x.abs() > limit) {
+                        Some(SafeReason::ObservationOutOfRange)
+                    } else {
+                        None
+                    };
+                    let config = LoopConfig {
+                        obs_limit: limit,
+                        ..LoopConfig::default()
+                    };
+                    let (_, reports, _) = run(config, Gain(0.0), vec![Ok(obs)]);
+                    assert_eq!(reports[0].safe, expected, "limit {limit}, obs {obs:?}");
+                }
+            }
         }
     }
 

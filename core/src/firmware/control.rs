@@ -80,11 +80,27 @@ impl<const OBS: usize> Sensors<OBS> for LinkSensors<'_, OBS> {
         match self.latest {
             Some(l) if l.seq == self.tick && l.sensor_fault => Err(SensorFault::Dropout),
             Some(l) if l.seq == self.tick => {
-                *obs = l.values;
+                copy_values(&l.values, obs);
                 Ok(())
             }
             _ => Err(SensorFault::Missing),
         }
+    }
+}
+
+/// `*to = *from`, four values a step: the plain copy is a call to `memcpy`, which takes about
+/// twice the instructions for an observation this short.
+fn copy_values<const N: usize>(from: &[f32; N], to: &mut [f32; N]) {
+    let (to4, to_tail) = to.as_chunks_mut::<4>();
+    let (from4, from_tail) = from.as_chunks::<4>();
+    for (t, f) in to4.iter_mut().zip(from4) {
+        t[0] = f[0];
+        t[1] = f[1];
+        t[2] = f[2];
+        t[3] = f[3];
+    }
+    for (t, f) in to_tail.iter_mut().zip(from_tail) {
+        *t = *f;
     }
 }
 
@@ -189,6 +205,9 @@ impl<C: Controller<OBS, ACT>, const OBS: usize, const ACT: usize> ControlFirmwar
         self.on_bytes(&[byte], board);
     }
 
+    /// The messages other than the two of every period. Not inlined, so that the hot path
+    /// (`on_bytes` with the observation and the tick) does not set up their stack frame.
+    #[inline(never)]
     fn handle(&mut self, message: Message, board: &mut impl Board) {
         match message {
             Message::Config(config) => self.configure(&config, board),

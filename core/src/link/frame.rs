@@ -78,7 +78,8 @@ const fn crc32c_tables() -> [[u32; 256]; 4] {
 }
 
 /// The CRC-32C register (initial value `0xFFFFFFFF`, no final XOR) after `bytes`, from `crc`.
-#[inline]
+/// Not inlined, so that the four table addresses stay in registers.
+#[inline(never)]
 fn crc32c_update(mut crc: u32, bytes: &[u8]) -> u32 {
     let (words, tail) = bytes.as_chunks::<4>();
     for word in words {
@@ -452,6 +453,89 @@ fn copy_words(mut crc: u32, room: &mut [u8], data: &[u8]) -> (u32, usize) {
     (crc, copied)
 }
 
+/// A whole frame at the start of `run` (its bytes up to the delimiter, at most `CAP` of them)
+/// decoded into `buf` in bulk: `Some((decoded length, stuffed length))` when the delimiter is
+/// there and the codes chain to it with no `0xFF` code among them; `None`, with nothing to
+/// undo, for anything else (a frame cut by the end of the input, an oversize run, a code
+/// running past the delimiter), which the byte-by-byte decoder then takes from the start.
+///
+/// Without `0xFF` codes every decoded byte sits one place before its stuffed byte, so the
+/// frame is one copy of `run[1..]` up to the delimiter, then a zero at each later code's place:
+/// the cost does not grow with the number of groups.
+#[inline]
+fn unstuff_whole<const CAP: usize>(buf: &mut [u8; CAP], run: &[u8]) -> Option<(usize, usize)> {
+    let body = run.get(1..run.len().min(CAP + 1)).unwrap_or_default();
+    let end = 1 + copy_until_zero(buf, body);
+    if end > CAP || run.get(end) != Some(&0) {
+        return None;
+    }
+    let mut at = 0;
+    loop {
+        let code = usize::from(*run.get(at)?);
+        let next = at + code;
+        if code == 0xFF || next > end {
+            return None;
+        }
+        if next == end {
+            return Some((end - 1, end));
+        }
+        *buf.get_mut(next - 1)? = 0;
+        at = next;
+    }
+}
+
+/// What the decoder makes of a whole frame's decoded bytes (payload and CRC): the same as the
+/// byte-by-byte decoder's [`Run::finish`].
+fn whole_frame_result<T>(
+    body: &[u8],
+    decode: impl FnOnce(&[u8]) -> Option<T>,
+) -> Result<T, FrameError> {
+    if body.len() < CRC_LEN {
+        Err(FrameError::Cobs)
+    } else if crc32c_update(!0, body) == CRC32C_RESIDUE {
+        decode(body.get(..body.len() - CRC_LEN).unwrap_or_default()).ok_or(FrameError::Decode)
+    } else {
+        Err(FrameError::Crc)
+    }
+}
+
+/// Copies `data` to `room` up to the first zero in `data` (or the end of either) and returns
+/// how many bytes it copied: four at a time while a word holds no zero, then byte by byte. Not
+/// inlined, so that its constant stays in a register.
+#[inline(never)]
+fn copy_until_zero(room: &mut [u8], data: &[u8]) -> usize {
+    let n = data.len().min(room.len());
+    let (room, data) = (
+        room.get_mut(..n).unwrap_or_default(),
+        data.get(..n).unwrap_or_default(),
+    );
+    let mut copied = 0;
+    for (slot, word) in room
+        .as_chunks_mut::<4>()
+        .0
+        .iter_mut()
+        .zip(data.as_chunks::<4>().0)
+    {
+        if has_zero_byte(u32::from_le_bytes(*word)) {
+            break;
+        }
+        *slot = *word;
+        copied += 4;
+    }
+    let (room, data) = (
+        room.get_mut(copied..).unwrap_or_default(),
+        data.get(copied..).unwrap_or_default(),
+    );
+    for (slot, &b) in room.iter_mut().zip(data) {
+        if b == 0 {
+            break;
+        }
+        *slot = b;
+        copied += 1;
+    }
+    copied
+}
+
 impl<const CAP: usize> Default for FrameDecoder<CAP> {
     fn default() -> Self {
         Self::new()
@@ -503,6 +587,15 @@ impl<const CAP: usize> FrameDecoder<CAP> {
         let mut run = self.run;
         let mut rest = bytes;
         while let Some((&byte, tail)) = rest.split_first() {
+            if byte != 0 && run.stuffed == 0 {
+                if let Some((len, stuffed)) = unstuff_whole::<CAP>(&mut self.buf, rest) {
+                    let result =
+                        whole_frame_result(self.buf.get(..len).unwrap_or_default(), decode);
+                    self.run = Run::START;
+                    self.stats.count(&result);
+                    return (Some(result), rest.get(stuffed + 1..).unwrap_or_default());
+                }
+            }
             if byte == 0 {
                 rest = tail;
                 if run.stuffed == 0 {
@@ -816,6 +909,24 @@ mod tests {
         bytes: &[u8],
     ) -> std::vec::Vec<Result<Message, FrameError>> {
         bytes.iter().filter_map(|&b| decoder.push(b)).collect()
+    }
+
+    /// `bytes` fed in slices of `chunk` bytes (whole frames in one slice take the bulk path).
+    fn feed_slices<const CAP: usize>(
+        decoder: &mut FrameDecoder<CAP>,
+        bytes: &[u8],
+        chunk: usize,
+    ) -> std::vec::Vec<Result<Message, FrameError>> {
+        let mut got = std::vec::Vec::new();
+        for piece in bytes.chunks(chunk.max(1)) {
+            let mut rest = piece;
+            while !rest.is_empty() {
+                let (result, tail) = decoder.push_slice(rest);
+                got.extend(result);
+                rest = tail;
+            }
+        }
+        got
     }
 
     #[test]
@@ -1152,6 +1263,7 @@ mod tests {
         fn the_streaming_decoder_matches_the_reference_on_any_stream(
             bytes in proptest::collection::vec(any::<u8>(), 0..600),
             zeros in proptest::collection::vec(any::<usize>(), 0..30),
+            chunk in 1usize..300,
         ) {
             // Random bytes with zeros sprinkled in, so that short runs end in delimiters.
             let mut bytes = bytes;
@@ -1165,6 +1277,15 @@ mod tests {
             prop_assert_eq!(feed(&mut small, &bytes), reference_decode::<16>(&bytes));
             let mut large = FrameDecoder::<FRAME_CAPACITY>::new();
             prop_assert_eq!(feed(&mut large, &bytes), reference_decode::<FRAME_CAPACITY>(&bytes));
+            for chunk in [chunk, bytes.len()] {
+                let mut small = FrameDecoder::<16>::new();
+                prop_assert_eq!(feed_slices(&mut small, &bytes, chunk), reference_decode::<16>(&bytes));
+                let mut large = FrameDecoder::<FRAME_CAPACITY>::new();
+                prop_assert_eq!(
+                    feed_slices(&mut large, &bytes, chunk),
+                    reference_decode::<FRAME_CAPACITY>(&bytes)
+                );
+            }
         }
 
         #[test]
@@ -1182,6 +1303,13 @@ mod tests {
             }
             let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
             prop_assert_eq!(feed(&mut decoder, &bytes), reference_decode::<FRAME_CAPACITY>(&bytes));
+            // Whole, as a firmware that receives a frame at a time gets it, and twice over.
+            let twice = [bytes.clone(), bytes.clone()].concat();
+            let mut decoder = FrameDecoder::<FRAME_CAPACITY>::new();
+            prop_assert_eq!(
+                feed_slices(&mut decoder, &twice, twice.len()),
+                reference_decode::<FRAME_CAPACITY>(&twice)
+            );
         }
 
         #[test]

@@ -17,6 +17,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::exception;
 use rlfc_core::control::{Clock, Serial};
 use rlfc_core::firmware::{Board, Firmware};
+use rlfc_core::link::MAX_FRAME;
 use rlfc_core::policy::{Policy, PolicyError};
 
 /// Processor clock of the mps2-an386 (and SysTick's, with the processor as its source).
@@ -174,10 +175,11 @@ impl Board for Qemu {
 }
 
 /// Feeds every byte UART0 receives to `firmware`, forever: gathered up to a frame delimiter (or
-/// a pause in the stream, or 64 bytes), so that the firmware decodes a frame's bytes in one pass.
+/// a pause in the stream, or a whole frame's length), so that a frame that arrives without a
+/// pause reaches the firmware in one slice and is decoded in bulk.
 pub fn run<F: Firmware>(mut firmware: F) -> ! {
     let mut board = Qemu::take();
-    let mut chunk = [0u8; 64];
+    let mut chunk = [0u8; MAX_FRAME];
     loop {
         let mut n = 0;
         while let Some(slot) = chunk.get_mut(n) {
