@@ -587,14 +587,14 @@ impl<const CAP: usize> FrameDecoder<CAP> {
         let mut run = self.run;
         let mut rest = bytes;
         while let Some((&byte, tail)) = rest.split_first() {
-            if byte != 0 && run.stuffed == 0 {
-                if let Some((len, stuffed)) = unstuff_whole::<CAP>(&mut self.buf, rest) {
-                    let result =
-                        whole_frame_result(self.buf.get(..len).unwrap_or_default(), decode);
-                    self.run = Run::START;
-                    self.stats.count(&result);
-                    return (Some(result), rest.get(stuffed + 1..).unwrap_or_default());
-                }
+            if byte != 0
+                && run.stuffed == 0
+                && let Some((len, stuffed)) = unstuff_whole::<CAP>(&mut self.buf, rest)
+            {
+                let result = whole_frame_result(self.buf.get(..len).unwrap_or_default(), decode);
+                self.run = Run::START;
+                self.stats.count(&result);
+                return (Some(result), rest.get(stuffed + 1..).unwrap_or_default());
             }
             if byte == 0 {
                 rest = tail;
