@@ -335,9 +335,11 @@ pub const FRAME_CAPACITY: usize = MAX_ENCODED;
 /// message or why the run was rejected. Any byte stream is fine: nothing panics, nothing
 /// allocates, and every bad run is counted once in [`FrameDecoder::stats`].
 ///
-/// The stuffing is undone and the CRC computed as the bytes arrive, four at a time within a
-/// COBS group (the buffer holds the decoded payload and CRC): a frame costs one pass over its
-/// bytes.
+/// A frame that arrives whole in one slice (from its first code to its delimiter) is unstuffed
+/// in bulk, one copy and one CRC pass whatever its number of COBS groups; otherwise the
+/// stuffing is undone and the CRC computed as the bytes arrive, four at a time within a group.
+/// Either way the buffer holds the decoded payload and CRC, and the results are the same (the
+/// tests compare both with a reference decoder).
 #[derive(Clone, Debug)]
 pub struct FrameDecoder<const CAP: usize = FRAME_CAPACITY> {
     /// The decoded bytes of the frame so far (payload, then CRC).
