@@ -13,7 +13,7 @@ use super::{Board, Firmware, ServiceTimer, TxBuffer, send, ticks_from_us};
 
 /// The firmware of a controller board: it decodes frames as their bytes arrive, keeps the
 /// newest observation, and at every [`Tick`] runs one [`ControlLoop`] step on it and sends
-/// the [`Action`].
+/// the [`Action`](crate::link::Action).
 ///
 /// An observation is *fresh* for the tick with the same sequence number. When none is fresh
 /// (the frame was lost, corrupted or is late) the loop's sensors report
