@@ -580,6 +580,28 @@ mod tests {
     }
 
     #[test]
+    fn every_format_computes_its_formulas_on_layers_wider_than_a_chunk() {
+        // 70 and 37 hidden units: several of the int16 kernel's 32-channel chunks, the last
+        // one partial, over inputs that end in a partial block (13) and that do not (70).
+        for format in all_formats() {
+            let net = random_net(format, &[13, 70, 37, 3], 5);
+            let policy = Policy::decode(&net.file).unwrap();
+            let mut words = std::vec![0u32; policy.scratch_words()];
+            let mut rng = Rng(91);
+            for _ in 0..10 {
+                let obs: Vec<f32> = (0..13).map(|_| rng.float() * 0.3).collect();
+                let want = reference(&net, &obs);
+                let got = with_layer!(format, L => typed::<L, 13, 70, 37, 3>(&policy, &obs));
+                let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{format}");
+                let mut dynamic = [0.0f32; 3];
+                policy.forward_dyn(&obs, &mut dynamic, &mut words).unwrap();
+                assert_eq!(bits(&dynamic), bits(&want), "{format}");
+            }
+        }
+    }
+
+    #[test]
     fn every_format_computes_its_formulas_on_widths_that_fill_no_panel_or_group() {
         // 13 inputs, 9 and 6 hidden units, 3 actions: partial panels and groups everywhere.
         for format in all_formats() {

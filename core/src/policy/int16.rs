@@ -315,7 +315,8 @@ impl<'a> DenseInt16<'a> {
             [self.multiplier, self.shift],
         );
         rlfc_dsp::dense_i16(panels, groups, x, channels, |values| {
-            for (y, &v) in (&mut y).zip(values) {
+            // `values` first: it ends the zip without taking an output from `y`.
+            for (&v, y) in values.iter().zip(&mut y) {
                 *y = act(v);
             }
         });
@@ -559,15 +560,29 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_32_bit_requantization_gives_the_64_bit_bits_for_every_shift_it_takes() {
-        let mut state = 0x2545_F491_4F6C_DD1D_u64;
-        let mut next = || {
+    /// xorshift64 from `state`.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
             state ^= state << 13;
             state ^= state >> 7;
             state ^= state << 17;
             state
-        };
+        }
+    }
+
+    /// A Q31 multiplier over the whole range, the reduction's edge included (`kind` picks the
+    /// range, `r` the value).
+    fn multiplier(kind: usize, r: u64) -> i32 {
+        match kind % 4 {
+            0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
+            1 => (r >> 40) as i32 & 0x7FFF,
+            _ => (r >> 33) as i32,
+        }
+    }
+
+    #[test]
+    fn the_32_bit_requantization_gives_the_64_bit_bits_for_every_shift_it_takes() {
+        let mut next = xorshift(0x2545_F491_4F6C_DD1D);
         let bound = 1i64 << 48;
         let edges = [-bound, -(1 << 41), -1, 0, 1, 1 << 41, bound - 1];
         for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
@@ -576,13 +591,7 @@ mod tests {
                 continue;
             };
             for round in 0..20_000 {
-                let r = next();
-                // Multipliers over the whole range, the reduction's edge included.
-                let m = match round % 4 {
-                    0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
-                    1 => (r >> 40) as i32 & 0x7FFF,
-                    _ => (r >> 33) as i32,
-                };
+                let m = multiplier(round, next());
                 // Accumulators of every magnitude below 2^48: 0 to 48 significant bits.
                 let val = match round % 56 {
                     k @ 0..7 => edges[k as usize],
@@ -603,13 +612,7 @@ mod tests {
 
     #[test]
     fn the_layers_requantization_is_requantize_s64_inside_the_decoders_bounds() {
-        let mut state = 0x6A09_E667_F3BC_C908_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x6A09_E667_F3BC_C908);
         let bound = 1i64 << 47;
         let edges = [-bound, -(1 << 42), -1, 0, 1, 1 << 42, bound - 1];
         for shift in MIN_SHIFT_S64..=MAX_SHIFT_S64 {
@@ -617,12 +620,7 @@ mod tests {
             let mut multipliers = [0i32; 64];
             for round in 0..500 {
                 for (k, (sum, m)) in sums.iter_mut().zip(&mut multipliers).enumerate() {
-                    let r = next();
-                    *m = match k % 4 {
-                        0 => 0x7FFF_0000 + (r as i32 & 0xFFFF),
-                        1 => (r >> 40) as i32 & 0x7FFF,
-                        _ => (r >> 33) as i32,
-                    };
+                    *m = multiplier(k, next());
                     *sum = match (round + k) % 55 {
                         j @ 0..7 => edges[j],
                         j => (next() as i64) >> (j + 9),
