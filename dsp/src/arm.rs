@@ -570,8 +570,9 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
     }
 }
 
-/// Rows of [`crate::dense_i16`]'s buffer: the sums of this many output channels at a time.
-const CHUNK: usize = 32;
+/// Rows of [`crate::dense_i16`]'s buffer: the sums of this many output channels at a time (1 KB
+/// of stack, not zeroed; fewer chunks mean less of the per-chunk work, about 130 instructions).
+const CHUNK: usize = 128;
 
 /// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`dot_i16_panels`]) in a buffer
 /// of [`CHUNK`] rows left uninitialized (the kernel writes every row it hands on), requantized

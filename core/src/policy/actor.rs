@@ -581,7 +581,7 @@ mod tests {
 
     #[test]
     fn every_format_computes_its_formulas_on_layers_wider_than_a_chunk() {
-        // 70 and 37 hidden units: several of the int16 kernel's 32-channel chunks, the last
+        // 70 and 37 hidden units: several of the portable int16 kernel's 32-channel chunks, the last
         // one partial, over inputs that end in a partial block (13) and that do not (70).
         for format in all_formats() {
             let net = random_net(format, &[13, 70, 37, 3], 5);
