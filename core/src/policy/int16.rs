@@ -594,7 +594,7 @@ mod tests {
                 let m = multiplier(round, next());
                 // Accumulators of every magnitude below 2^48: 0 to 48 significant bits.
                 let val = match round % 56 {
-                    k @ 0..7 => edges[k as usize],
+                    k @ 0..7 => edges[k],
                     k => (next() as i64) >> (k + 8),
                 };
                 let q = Q32::new(m, shift).expect("a non-negative multiplier");
