@@ -77,11 +77,11 @@ pub fn dot_i16_panels(
     });
 }
 
-/// A dense int16 layer's channels, a chunk of them at a time (128 on the Cortex-M4F, 32 in the
-/// portable code): for every output channel `o <
-/// bias.len()` its sum `bias[o] + sum_g sum_j w[o / 4][g][o % 4][j] * x[2g + j]` ([`dot_i16_panels`])
-/// requantized ([`requantize_s64_in_place`] with `multiplier[o]`, `shift[o]`); `out` takes the
-/// values in channel order, a chunk at a time.
+/// A dense int16 layer's channels: for every output channel `o < bias.len()` its sum `bias[o] +
+/// sum_g sum_j w[o / 4][g][o % 4][j] * x[2g + j]` ([`dot_i16_panels`]) requantized
+/// ([`requantize_s64_in_place`] with `multiplier[o]`, `shift[o]`); `out` takes the values in
+/// channel order, a chunk of channels at a time (128 on the Cortex-M4F, 32 in the portable
+/// code).
 #[inline(always)]
 pub fn dense_i16(
     panels: &[GroupI16],

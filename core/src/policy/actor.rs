@@ -579,48 +579,43 @@ mod tests {
         ]
     }
 
-    #[test]
-    fn every_format_computes_its_formulas_on_layers_wider_than_a_chunk() {
-        // 70 and 37 hidden units: several of the portable int16 kernel's 32-channel chunks, the last
-        // one partial, over inputs that end in a partial block (13) and that do not (70).
+    /// Every format's typed and runtime-sized actors of sizes `O-H1-H2-A` (random net `seed`)
+    /// against the formulas, bit for bit, on `rounds` random observations.
+    fn formulas<const O: usize, const H1: usize, const H2: usize, const A: usize>(
+        seed: u64,
+        rounds: usize,
+    ) {
         for format in all_formats() {
-            let net = random_net(format, &[13, 70, 37, 3], 5);
+            let net = random_net(format, &[O, H1, H2, A], seed);
             let policy = Policy::decode(&net.file).unwrap();
             let mut words = std::vec![0u32; policy.scratch_words()];
-            let mut rng = Rng(91);
-            for _ in 0..10 {
-                let obs: Vec<f32> = (0..13).map(|_| rng.float() * 0.3).collect();
+            let mut rng = Rng(seed * 77);
+            for _ in 0..rounds {
+                let obs: Vec<f32> = (0..O).map(|_| rng.float() * 0.3).collect();
                 let want = reference(&net, &obs);
-                let got = with_layer!(format, L => typed::<L, 13, 70, 37, 3>(&policy, &obs));
+                let got = with_layer!(format, L => typed::<L, O, H1, H2, A>(&policy, &obs));
                 let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&got), bits(&want), "{format}");
-                let mut dynamic = [0.0f32; 3];
+                assert_eq!(bits(&got), bits(&want), "{format} seed {seed}");
+                let mut dynamic = [0.0f32; A];
                 policy.forward_dyn(&obs, &mut dynamic, &mut words).unwrap();
-                assert_eq!(bits(&dynamic), bits(&want), "{format}");
+                assert_eq!(bits(&dynamic), bits(&want), "{format} seed {seed}");
             }
         }
     }
 
     #[test]
+    fn every_format_computes_its_formulas_on_layers_wider_than_a_chunk() {
+        // 70 and 37 hidden units: several of the portable int16 kernel's 32-channel chunks,
+        // the last one partial, over inputs that end in a partial block (13) and that do not
+        // (70).
+        formulas::<13, 70, 37, 3>(5, 10);
+    }
+
+    #[test]
     fn every_format_computes_its_formulas_on_widths_that_fill_no_panel_or_group() {
         // 13 inputs, 9 and 6 hidden units, 3 actions: partial panels and groups everywhere.
-        for format in all_formats() {
-            for seed in 1..4 {
-                let net = random_net(format, &[13, 9, 6, 3], seed);
-                let policy = Policy::decode(&net.file).unwrap();
-                let mut words = std::vec![0u32; policy.scratch_words()];
-                let mut rng = Rng(seed * 77);
-                for _ in 0..20 {
-                    let obs: Vec<f32> = (0..13).map(|_| rng.float() * 0.3).collect();
-                    let want = reference(&net, &obs);
-                    let got = with_layer!(format, L => typed::<L, 13, 9, 6, 3>(&policy, &obs));
-                    let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&got), bits(&want), "{format} seed {seed}");
-                    let mut dynamic = [0.0f32; 3];
-                    policy.forward_dyn(&obs, &mut dynamic, &mut words).unwrap();
-                    assert_eq!(bits(&dynamic), bits(&want), "{format} seed {seed}");
-                }
-            }
+        for seed in 1..4 {
+            formulas::<13, 9, 6, 3>(seed, 20);
         }
     }
 
