@@ -1,8 +1,11 @@
 //! The DSP kernels' check on the device: `rlfc_dsp`'s functions (the Cortex-M4F asm for whole
 //! blocks, the portable code for the rest) against `rlfc_dsp::portable` alone, on random panels,
 //! inputs and accumulators of every length from 0 to 67 inputs, both halves and both alignments
-//! of the input, the int16 layer loop over 0 to 3 whole panels and the int16 dense layer, and the i64 requantization on operands in and out of the decoder's bounds. Prints `dsp ok CASES` and exits successfully, or prints how many cases of each
-//! kernel differ and exits with a failure (`rlfc_firmware_sim::run_dsp_check` runs it).
+//! of the input; the int16 layer loop over 0 to 3 whole panels; the int16 dense layer on 0 to 12
+//! channels and on 101 to 160 (wider than the asm's chunk of 128); the i64 requantization on
+//! operands in and out of the decoder's bounds. Prints `dsp ok CASES` and exits successfully, or
+//! prints how many cases of each kernel differ and exits with a failure
+//! (`rlfc_firmware_sim::run_dsp_check` runs it).
 #![no_std]
 #![no_main]
 
@@ -15,6 +18,8 @@ use rlfc_qemu as _;
 const CASES: u32 = 400;
 /// Most inputs of a case.
 const MAX_INPUTS: usize = 67;
+/// Most rows of the wide dense case (more than the asm's 128-channel chunk).
+const WIDE: usize = 160;
 
 #[repr(C, align(8))]
 struct Aligned<T>(T);
@@ -58,6 +63,7 @@ fn main() -> ! {
     let mut rng = Rng(0x1234_5678);
     let mut f32_panel = Aligned([[0.0f32; 4]; MAX_INPUTS]);
     let mut f32_x = Aligned([0.0f32; MAX_INPUTS + 1]);
+    // Three panels of the longest input, or the wide case's 40 panels of one group.
     let mut i16_panel = Aligned([[[0i16; 2]; 4]; 3 * MAX_INPUTS.div_ceil(2)]);
     let mut i8_panel = Aligned([[[0i8; 4]; 4]; MAX_INPUTS.div_ceil(4)]);
     // One more input than the longest case, so that the input may also start at an odd index
@@ -163,6 +169,24 @@ fn main() -> ! {
         let (mut a, mut b) = ([0i32; 12], [0i32; 12]);
         rlfc_dsp::dense_i16(panels, groups, x, channels, collect(&mut a));
         portable::dense_i16(panels, groups, x, channels, collect(&mut b));
+        differ[6] += u32::from(a != b);
+
+        // A dense layer wider than the asm's chunk of 128 channels (2 inputs, one group to a
+        // panel), so that the chunks' seams differ between the two implementations.
+        let rows = WIDE - rng.below(60);
+        let panels: &[GroupI16] = &i16_panel.0[..rows.div_ceil(4)];
+        let wide_x = Aligned([rng.next() as i16, rng.next() as i16]);
+        let x = &wide_x.0;
+        let bias: [i64; WIDE] = core::array::from_fn(|_| i64::from(rng.next() as i32));
+        let (mut multiplier, mut shift) = ([0i32; WIDE], [0i32; WIDE]);
+        for (m, s) in multiplier.iter_mut().zip(&mut shift) {
+            *m = (rng.next() >> 1) as i32;
+            *s = rng.below(46) as i32 - 31;
+        }
+        let channels = (&bias[..rows], [&multiplier[..rows], &shift[..rows]]);
+        let (mut a, mut b) = ([0i32; WIDE], [0i32; WIDE]);
+        rlfc_dsp::dense_i16(panels, 1, x, channels, collect(&mut a));
+        portable::dense_i16(panels, 1, x, channels, collect(&mut b));
         differ[6] += u32::from(a != b);
     }
     if differ == [0; 7] {
