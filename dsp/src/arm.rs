@@ -435,68 +435,6 @@ unsafe fn panels_i16(
     }
 }
 
-/// [`crate::dot_i16_panels`] in one asm loop over the whole panels of `bias` and once more over
-/// its last partial panel (its biases copied, padded with zeros); `false` (nothing done) if the
-/// operands do not suit it: `x` and `panels` word aligned, `x` holding `2 * groups` inputs,
-/// `panels` `groups` groups for every panel of `sums`, `sums.len()` the rows of `bias`'s
-/// panels (`bias.len()` rounded up to a multiple of 4), `groups` at least 1.
-#[inline]
-pub(crate) fn dot_i16_panels(
-    panels: &[GroupI16],
-    groups: usize,
-    x: &[i16],
-    bias: &[i64],
-    sums: &mut [i64],
-) -> bool {
-    let count = sums.len() / 4;
-    let fits = groups > 0
-        && sums.len() == bias.len().next_multiple_of(4)
-        && x.len() >= 2 * groups
-        && panels.len() >= count * groups
-        && word_aligned(x.as_ptr())
-        && word_aligned(panels.as_ptr());
-    if !fits {
-        return false;
-    }
-    let whole = bias.len() / 4;
-    if whole > 0 {
-        // SAFETY: `whole <= count` panels of `panels`, `4 * whole` sums of `bias` and `sums`;
-        // the rest checked above.
-        unsafe {
-            panels_i16(
-                panels.as_ptr(),
-                groups,
-                x.as_ptr(),
-                bias.as_ptr(),
-                sums.as_mut_ptr(),
-                whole,
-            )
-        };
-    }
-    let (Some(rest), Some(out)) = (bias.get(4 * whole..), sums.get_mut(4 * whole..)) else {
-        return true;
-    };
-    if !rest.is_empty() && out.len() >= 4 {
-        let mut padded = [0i64; 4];
-        for (p, &b) in padded.iter_mut().zip(rest) {
-            *p = b;
-        }
-        let panel = panels.as_ptr().wrapping_add(whole * groups);
-        // SAFETY: panel `whole < count` of `panels`; 4 sums of `padded` and of `out`.
-        unsafe {
-            panels_i16(
-                panel,
-                groups,
-                x.as_ptr(),
-                padded.as_ptr(),
-                out.as_mut_ptr(),
-                1,
-            )
-        };
-    }
-    true
-}
-
 /// [`crate::requantize_s64_in_place`] for every channel, one pass: `LDRD` of the sum, the
 /// multiplier reduced to Q15 (`USAT`), the shift to `k - 1` (`USAT` to 0..63), `UMULL` and
 /// `MLA` for the 64-bit product, the rounding constant added in two halves, the 64-bit shift

@@ -58,7 +58,10 @@ pub fn dot_i16(panel: &[GroupI16], x: &[i16], half: usize, acc: &mut [i64; 2]) {
 
 /// int16 weights and inputs, i64 sums, every row of a layer's panels: with `groups` groups to
 /// a panel, `sums[r] = bias[r] + sum_g sum_j w[r / 4][g][r % 4][j] * x[2g + j]` for every `r <
-/// sums.len()` (`bias[r]` read as 0 past its end), two rows per pass over `x`. Exact.
+/// sums.len()` (`bias[r]` read as 0 past its end), a pair of rows at a time through
+/// [`dot_i16`] (on the Cortex-M4F its asm for the whole blocks, the portable code for the rest).
+/// Exact. [`dense_i16`] takes it for the layers its own asm loop cannot (unaligned operands, an
+/// input that ends in half a group).
 #[inline]
 pub fn dot_i16_panels(
     panels: &[GroupI16],
@@ -67,10 +70,6 @@ pub fn dot_i16_panels(
     bias: &[i64],
     sums: &mut [i64],
 ) {
-    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
-    if arm::dot_i16_panels(panels, groups, x, bias, sums) {
-        return;
-    }
     start_from(sums, bias);
     each_pair(panels, groups, sums, |panel, half, acc| {
         dot_i16(panel, x, half, acc)
@@ -94,7 +93,7 @@ pub fn dense_i16(
     if arm::dense_i16(panels, groups, x, channels, &mut out) {
         return;
     }
-    portable::dense_i16(panels, groups, x, channels, &mut out);
+    portable::dense_i16_with(dot_i16_panels, panels, groups, x, channels, &mut out);
 }
 
 /// `sums[r] = bias[r]`, 0 past the end of `bias`.

@@ -100,6 +100,20 @@ pub fn dense_i16(
     panels: &[GroupI16],
     groups: usize,
     x: &[i16],
+    channels: (&[i64], [&[i32]; 2]),
+    out: impl FnMut(&[i32]),
+) {
+    dense_i16_with(dot_i16_panels, panels, groups, x, channels, out);
+}
+
+/// [`crate::dense_i16`] with `sums_of` for each chunk's sums ([`dot_i16_panels`]'s meaning), 32
+/// channels at a time.
+#[inline]
+pub(crate) fn dense_i16_with(
+    sums_of: impl Fn(&[GroupI16], usize, &[i16], &[i64], &mut [i64]),
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
     (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
     mut out: impl FnMut(&[i32]),
 ) {
@@ -114,7 +128,7 @@ pub fn dense_i16(
         let Some(sums) = sums.get_mut(..rows) else {
             return;
         };
-        dot_i16_panels(panels, groups, x, bias, sums);
+        sums_of(panels, groups, x, bias, sums);
         // The sums as the little-endian word pairs the requantization takes.
         let mut words = [0i32; 2 * CHUNK];
         for (w, &s) in words.chunks_exact_mut(2).zip(sums.iter()) {
