@@ -144,3 +144,11 @@ impl PolicyRunner<'_> {
         Ok(())
     }
 }
+
+impl crate::train::Actor for PolicyRunner<'_> {
+    type Error = PolicyBuildError;
+
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> Result<(), PolicyBuildError> {
+        self.forward(obs, action)
+    }
+}

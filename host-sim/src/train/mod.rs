@@ -285,15 +285,36 @@ pub struct Rollout {
     pub fell: bool,
 }
 
-/// Runs the greedy policy of `agent` for one episode from `seed`, at most `limit` steps. When
-/// `record` is given, every observation the actor saw is appended to it (row-major).
-pub fn rollout<E: Env + ?Sized>(
-    agent: &mut Td3,
+/// What a greedy episode runs: an observation in, an action in `[-1, 1]` out. The agent's actor
+/// ([`Td3`]) is one, and so is a policy file ([`crate::deploy::PolicyRunner`]), which computes
+/// an f32 actor's very bits ([`crate::nn::Mlp::forward_sample`]).
+pub trait Actor {
+    /// Why an episode stopped: the plant refused a call, or (for an actor that can fail) the
+    /// actor did.
+    type Error: From<EnvError>;
+
+    /// Writes the action for `obs` into `action`.
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> Result<(), Self::Error>;
+}
+
+impl Actor for Td3 {
+    type Error = EnvError;
+
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) -> Result<(), EnvError> {
+        Td3::act(self, obs, action);
+        Ok(())
+    }
+}
+
+/// Runs `actor` for one episode from `seed`, at most `limit` steps. When `record` is given,
+/// every observation the actor saw is appended to it (row-major).
+pub fn rollout<A: Actor + ?Sized, E: Env + ?Sized>(
+    actor: &mut A,
     env: &mut E,
     seed: u64,
     limit: usize,
     mut record: Option<&mut Vec<f32>>,
-) -> Result<Rollout, EnvError> {
+) -> Result<Rollout, A::Error> {
     let mut obs = vec![0.0; env.spec().obs_dim()];
     let mut action = vec![0.0; env.spec().act_dim()];
     env.reset(seed, &mut obs)?;
@@ -302,7 +323,7 @@ pub fn rollout<E: Env + ?Sized>(
         if let Some(rec) = record.as_deref_mut() {
             rec.extend_from_slice(&obs);
         }
-        agent.act(&obs, &mut action);
+        actor.act(&obs, &mut action)?;
         let step = env.step(&action, &mut obs)?;
         steps += 1;
         ret += f64::from(step.reward);
