@@ -1,10 +1,15 @@
 //! Greedy evaluation of a checkpoint on fixed seeds: return, distance, fall, speed per episode.
 
+use std::path::Path;
+
+use rlfc_core::policy::NumberFormat;
 use serde::{Deserialize, Serialize};
 
+use super::StudyError;
 use crate::agent::Td3;
-use crate::plant::{Env, EnvError};
-use crate::train;
+use crate::deploy::{self, ActorDesc, ActorMetadata, LoadedPolicy, PolicyBuildError};
+use crate::plant::{Env, EnvSpec};
+use crate::train::{self, Actor, ActorFile};
 
 /// Distance that counts as walking in the sense: at least 2 m in the 10 s episode.
 pub const WALK_DISTANCE_M: f64 = 2.0;
@@ -136,22 +141,22 @@ pub fn t_interval_95(values: &[f64]) -> (f64, f64) {
     (mean - half, mean + half)
 }
 
-/// Runs the greedy actor of `agent` for one episode per seed and records every episode. When
-/// `record` is given, every observation the actor saw is appended to it (row-major), for the
-/// calibration of a fixed-point export.
-pub fn evaluate_episodes<E: Env + ?Sized>(
-    agent: &mut Td3,
+/// Runs `actor` for one episode per seed and records every episode. When `record` is given,
+/// every observation the actor saw is appended to it (row-major), for the calibration of a
+/// fixed-point export.
+pub fn evaluate_episodes<A: Actor + ?Sized, E: Env + ?Sized>(
+    actor: &mut A,
     env: &mut E,
     seeds: &[u64],
     mut record: Option<&mut Vec<f32>>,
-) -> Result<Vec<EpisodeEval>, EnvError> {
+) -> Result<Vec<EpisodeEval>, A::Error> {
     let limit = env.spec().max_steps;
     let mut first = vec![0.0f32; env.spec().obs_dim()];
     seeds
         .iter()
         .map(|&seed| {
             env.reset(seed, &mut first)?;
-            let r = train::rollout(agent, env, seed, limit, record.as_deref_mut())?;
+            let r = train::rollout(actor, env, seed, limit, record.as_deref_mut())?;
             Ok(EpisodeEval {
                 seed,
                 ret: r.ret,
@@ -162,6 +167,89 @@ pub fn evaluate_episodes<E: Env + ?Sized>(
             })
         })
         .collect()
+}
+
+/// The names of a checkpoint's f32 policy file: the current one, then the one binaries before
+/// the `.rlfp` extension wrote (the same format, magic `RLFP`).
+pub const POLICY_FILES: [&str; 2] = ["policy.rlfp", "policy.rlfc"];
+
+/// The greedy actor of one checkpoint, from whichever of its files the study holds: the agent
+/// training saved (`agent.bin`), or else the checkpoint's f32 policy file, which is all a
+/// committed study keeps. Both act alike bit for bit ([`Td3::act`] computes what the policy
+/// file computes), so evaluations and exports do not depend on which one was there.
+pub enum CheckpointActor {
+    /// The agent of `agent.bin`.
+    Agent(Box<Td3>),
+    /// The f32 policy file.
+    Policy(LoadedPolicy),
+}
+
+impl CheckpointActor {
+    /// Opens the checkpoint in `dir` for a plant of `spec`: `agent.bin` if it is there, else
+    /// the first of [`POLICY_FILES`] that is. Refuses a checkpoint with neither, a policy file
+    /// that is not f32, and an actor whose sizes are not the plant's.
+    pub fn open(dir: &Path, spec: &EnvSpec) -> Result<Self, StudyError> {
+        let agent_path = dir.join("agent.bin");
+        let (actor, path, sizes) = if agent_path.exists() {
+            let (file, agent) = train::load_agent(&agent_path)?;
+            let sizes = (file.obs_dim, file.act_dim);
+            (Self::Agent(Box::new(agent)), agent_path, sizes)
+        } else {
+            let Some(path) = POLICY_FILES
+                .iter()
+                .map(|name| dir.join(name))
+                .find(|path| path.exists())
+            else {
+                return Err(StudyError::NoCheckpoint {
+                    agent: agent_path,
+                    policy: dir.join(POLICY_FILES[0]),
+                });
+            };
+            let policy = deploy::load(&path)?;
+            if policy.format() != NumberFormat::F32 {
+                return Err(PolicyBuildError::NotF32(policy.format()).into());
+            }
+            let sizes = (policy.observations(), policy.actions());
+            (Self::Policy(policy), path, sizes)
+        };
+        if sizes != (spec.obs_dim(), spec.act_dim()) {
+            return Err(StudyError::Invalid(format!(
+                "{} maps {} observations to {} actions; the {} plant has {} and {}",
+                path.display(),
+                sizes.0,
+                sizes.1,
+                spec.name,
+                spec.obs_dim(),
+                spec.act_dim()
+            )));
+        }
+        Ok(actor)
+    }
+
+    /// [`evaluate_episodes`] with this actor.
+    pub fn evaluate<E: Env + ?Sized>(
+        &mut self,
+        env: &mut E,
+        seeds: &[u64],
+        record: Option<&mut Vec<f32>>,
+    ) -> Result<Vec<EpisodeEval>, StudyError> {
+        Ok(match self {
+            Self::Agent(agent) => evaluate_episodes(agent.as_mut(), env, seeds, record)?,
+            Self::Policy(policy) => evaluate_episodes(&mut policy.runner()?, env, seeds, record)?,
+        })
+    }
+
+    /// The actor as plain layers with `metadata`: the same values from either file, so its f32
+    /// policy file ([`deploy::encode_f32`]) is the same bytes.
+    pub fn desc(&self, metadata: ActorMetadata) -> Result<ActorDesc, StudyError> {
+        Ok(match self {
+            Self::Agent(agent) => ActorFile::from_actor(agent.actor()).to_policy_desc(metadata),
+            Self::Policy(policy) => ActorDesc {
+                metadata,
+                ..ActorDesc::from_policy(&policy.policy()?)?
+            },
+        })
+    }
 }
 
 #[cfg(test)]

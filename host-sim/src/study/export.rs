@@ -1,5 +1,8 @@
 //! Export of the best checkpoint of each algorithm as policy files, f32 and fixed point.
 //!
+//! The actor comes from the checkpoint's `agent.bin` or, in a study committed without it, from
+//! its f32 policy file ([`CheckpointActor`]): the same layers, so the same files.
+//!
 //! "Best" is the checkpoint with the highest walk rate (>= 2 m without a fall) over the
 //! evaluation episodes, ties broken by the mean return. The fixed-point file is calibrated on
 //! the observations the actor saw in its own evaluation episodes, and its action error is
@@ -10,11 +13,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::eval::{CheckpointEval, evaluate_episodes};
+use super::eval::{CheckpointActor, CheckpointEval};
 use super::{RunRecord, Task13Config, algo_name};
 use crate::deploy::{self, ActorMetadata, QuantizeOptions, encode_f32};
 use crate::plant::{PlantKind, make};
-use crate::train::{self, ActorFile};
+use crate::train;
 
 /// The exported files' folder in the study's output directory.
 pub const POLICIES: &str = "policies";
@@ -74,33 +77,23 @@ pub fn export_best(
         let Some((run, eval)) = best(runs.iter().filter(|r| r.algorithm == algorithm)) else {
             continue;
         };
-        let ckpt = run.files(&config.out).checkpoint(eval.episode);
-        let actor_path = ckpt.join("actor.json");
-        let text = crate::io::step(std::fs::read_to_string(&actor_path), || {
-            format!("reading {}", actor_path.display())
-        })?;
-        let actor: ActorFile =
-            serde_json::from_str(&text).map_err(|error| super::StudyError::Json {
-                path: actor_path.clone(),
-                error,
-            })?;
-        let name = format!("biped {} {}", algo_name(algorithm), config.preset.name());
         let mut env = make(PlantKind::Biped)?;
-        let desc = actor.to_policy_desc(ActorMetadata {
-            name,
+        let ckpt = run.files(&config.out).checkpoint(eval.episode);
+        let mut actor = CheckpointActor::open(&ckpt, env.spec())?;
+        let desc = actor.desc(ActorMetadata {
+            name: format!("biped {} {}", algo_name(algorithm), config.preset.name()),
             algorithm: algo_name(algorithm).to_string(),
             episodes: eval.episode as u64,
             seed: run.seed,
             observation_names: env.spec().observations.clone(),
             action_names: env.spec().actions.clone(),
-        });
+        })?;
         let f32_bytes = encode_f32(&desc)?;
 
         // Calibrate on what the actor sees when it acts: its own evaluation episodes.
-        let (_, mut agent) = train::load_agent(&ckpt.join("agent.bin"))?;
         let mut obs = Vec::new();
         let seeds: Vec<u64> = eval.episodes.iter().map(|e| e.seed).collect();
-        evaluate_episodes(&mut agent, env.as_mut(), &seeds, Some(&mut obs))?;
+        actor.evaluate(env.as_mut(), &seeds, Some(&mut obs))?;
         // Held out: the evaluation seeds after those the evaluation looked at, episode by
         // episode until enough.
         let mut held_out = Vec::new();
@@ -109,7 +102,7 @@ pub fn export_best(
         let mut extra = first;
         while held_out.len() < HELD_OUT_OBSERVATIONS * n_obs && extra < first + 1000 {
             let seed = train::eval_seed(extra);
-            evaluate_episodes(&mut agent, env.as_mut(), &[seed], Some(&mut held_out))?;
+            actor.evaluate(env.as_mut(), &[seed], Some(&mut held_out))?;
             extra += 1;
         }
         let base = format!("biped-{}-best", algo_name(algorithm));

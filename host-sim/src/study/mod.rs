@@ -42,7 +42,7 @@ use crate::plant::{PlantKind, Randomization, make};
 use crate::progress::Progress;
 use crate::train::{self, RunConfig, RunFiles, Start, TrainOptions, TrainSummary};
 
-use eval::{CheckpointEval, evaluate_episodes};
+use eval::{CheckpointActor, CheckpointEval};
 
 /// Why a study could not run, merge or be written.
 #[derive(Debug, thiserror::Error)]
@@ -78,6 +78,19 @@ pub enum StudyError {
     /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// A checkpoint has neither of the files its actor can come from.
+    #[error(
+        "neither {} nor {} exists (nor policy.rlfc, the policy file's older name): the \
+         checkpoint cannot be evaluated or exported",
+        .agent.display(),
+        .policy.display()
+    )]
+    NoCheckpoint {
+        /// The agent file looked for.
+        agent: PathBuf,
+        /// The f32 policy file looked for.
+        policy: PathBuf,
+    },
     /// A JSON file does not decode.
     #[error("decoding {}: {error}", .path.display())]
     Json {
@@ -755,9 +768,8 @@ fn train_and_evaluate(
             evals.push(e);
             continue;
         }
-        let agent_path = files.checkpoint(episode).join("agent.bin");
-        let (_, mut agent) = train::load_agent(&agent_path)?;
-        let episodes = evaluate_episodes(&mut agent, env.as_mut(), &seeds, None)?;
+        let mut actor = CheckpointActor::open(&files.checkpoint(episode), env.spec())?;
+        let episodes = actor.evaluate(env.as_mut(), &seeds, None)?;
         let e = CheckpointEval {
             episode,
             sample_time,
