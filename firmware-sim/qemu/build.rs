@@ -63,6 +63,7 @@ fn policy_source(out: &std::path::Path) -> String {
     for h in &hidden {
         let _ = write!(dims, ", {h}");
     }
+    let buffer_dims = dims.clone();
     let _ = write!(dims, ", {act}");
     let actor = match hidden.len() {
         1 => "Actor1",
@@ -93,7 +94,10 @@ fn policy_source(out: &std::path::Path) -> String {
          pub const FIXED_POINT: bool = {fixed};\n\
          /// The actor of the policy's architecture and number format (only that format's kernels\n\
          /// are linked).\n\
-         pub type Actor = rlfc_core::policy::{actor}<'static, {layer}<'static>, {dims}>;\n",
+         pub type Actor = rlfc_core::policy::{actor}<'static, {layer}<'static>, {dims}>;\n\
+         /// The buffers of the actor's forward pass, kept from one step to the next.\n\
+         pub type Buffers = rlfc_core::policy::Buffers<\n\
+             <{layer}<'static> as rlfc_core::policy::Layer<'static>>::Code, {buffer_dims}>;\n",
         len = bytes.len(),
         version = rlfc_core::policy::VERSION,
         format = policy.format(),

@@ -4,10 +4,12 @@
 //! [`DenseInt16`](super::DenseInt16), [`DenseInt32`](super::DenseInt32)), weights read in place.
 //! A firmware is built for one format, so only that format's kernels are in its flash.
 //!
-//! RAM: the actor itself holds only slices into the file; `forward` keeps the normalized
-//! observation (`4 * OBS` bytes) and one buffer of codes per layer input on the stack (f32 and
-//! int32: 4 bytes a code, int8 and the int16 formats: 2; `OBS + H1 + H2` codes for
-//! [`Actor2`]).
+//! RAM: the actor itself holds only slices into the file. A pass needs the normalized
+//! observation (`4 * OBS` bytes) and one buffer of codes per layer input (f32 and int32: 4 bytes
+//! a code, int8 and the int16 formats: 2; `OBS + H1 + H2` codes for [`Actor2`]): [`Buffers`].
+//! `forward_with` takes them from the caller, who keeps them from one control step to the next
+//! (every pass writes every value it reads, so they are zeroed once); `forward` makes and zeroes
+//! them on the stack for each pass.
 //!
 //! [`Policy::forward_dyn`] is the same computation with sizes known only at run time.
 
@@ -17,6 +19,7 @@ use super::layer::Layer;
 use super::scaling::{ActionScaling, Normalization};
 
 /// `N` activation codes, 8-byte aligned (the kernels load input pairs with `LDRD`).
+#[derive(Clone, Debug)]
 #[repr(C, align(8))]
 struct Codes<T, const N: usize>([T; N]);
 
@@ -24,6 +27,43 @@ impl<T: Copy + Default, const N: usize> Codes<T, N> {
     #[inline(always)]
     fn new() -> Self {
         Self([T::default(); N])
+    }
+}
+
+/// The buffers of one forward pass of an actor with hidden layers of `H1`, `H2` and `H3` units
+/// (0 for the layers it does not have) and codes of type `C` (the layer type's
+/// [`Layer::Code`]). Zeroed once by [`Buffers::new`]; a pass writes each value before it reads
+/// it, so no pass depends on what an earlier one left.
+#[derive(Clone, Debug)]
+pub struct Buffers<C, const OBS: usize, const H1: usize, const H2: usize = 0, const H3: usize = 0> {
+    x: [f32; OBS],
+    q: Codes<C, OBS>,
+    h1: Codes<C, H1>,
+    h2: Codes<C, H2>,
+    h3: Codes<C, H3>,
+}
+
+impl<C: Copy + Default, const OBS: usize, const H1: usize, const H2: usize, const H3: usize>
+    Buffers<C, OBS, H1, H2, H3>
+{
+    /// Zeroed buffers.
+    #[inline(always)]
+    pub fn new() -> Self {
+        Self {
+            x: [0.0; OBS],
+            q: Codes::new(),
+            h1: Codes::new(),
+            h2: Codes::new(),
+            h3: Codes::new(),
+        }
+    }
+}
+
+impl<C: Copy + Default, const OBS: usize, const H1: usize, const H2: usize, const H3: usize> Default
+    for Buffers<C, OBS, H1, H2, H3>
+{
+    fn default() -> Self {
+        Self::new()
     }
 }
 
@@ -119,14 +159,22 @@ impl<'a, L: Layer<'a>, const OBS: usize, const H1: usize, const ACT: usize>
         })
     }
 
-    /// Computes the action for `obs`.
+    /// Computes the action for `obs`, in buffers made for this pass.
     pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        let mut x = [0.0f32; OBS];
-        self.net.normalization.apply(obs, &mut x);
+        self.forward_with(obs, action, &mut Buffers::new());
+    }
+
+    /// Computes the action for `obs` in the caller's `buffers`.
+    pub fn forward_with(
+        &self,
+        obs: &[f32; OBS],
+        action: &mut [f32; ACT],
+        buffers: &mut Buffers<L::Code, OBS, H1>,
+    ) {
+        let Buffers { x, q, h1, .. } = buffers;
+        self.net.normalization.apply(obs, x);
         let [l1, out] = &self.net.layers;
-        let mut q = Codes::<L::Code, OBS>::new();
-        l1.quantize_input(&x, &mut q.0);
-        let mut h1 = Codes::<L::Code, H1>::new();
+        l1.quantize_input(x, &mut q.0);
         l1.forward(&q.0, &mut h1.0);
         out.forward_output(&h1.0, action);
         self.net.scaling.apply(action);
@@ -152,16 +200,23 @@ impl<'a, L: Layer<'a>, const OBS: usize, const H1: usize, const H2: usize, const
         })
     }
 
-    /// Computes the action for `obs`.
+    /// Computes the action for `obs`, in buffers made for this pass.
     pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        let mut x = [0.0f32; OBS];
-        self.net.normalization.apply(obs, &mut x);
+        self.forward_with(obs, action, &mut Buffers::new());
+    }
+
+    /// Computes the action for `obs` in the caller's `buffers`.
+    pub fn forward_with(
+        &self,
+        obs: &[f32; OBS],
+        action: &mut [f32; ACT],
+        buffers: &mut Buffers<L::Code, OBS, H1, H2>,
+    ) {
+        let Buffers { x, q, h1, h2, .. } = buffers;
+        self.net.normalization.apply(obs, x);
         let [l1, l2, out] = &self.net.layers;
-        let mut q = Codes::<L::Code, OBS>::new();
-        l1.quantize_input(&x, &mut q.0);
-        let mut h1 = Codes::<L::Code, H1>::new();
+        l1.quantize_input(x, &mut q.0);
         l1.forward(&q.0, &mut h1.0);
-        let mut h2 = Codes::<L::Code, H2>::new();
         l2.forward(&h1.0, &mut h2.0);
         out.forward_output(&h2.0, action);
         self.net.scaling.apply(action);
@@ -201,18 +256,24 @@ impl<
         })
     }
 
-    /// Computes the action for `obs`.
+    /// Computes the action for `obs`, in buffers made for this pass.
     pub fn forward(&self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        let mut x = [0.0f32; OBS];
-        self.net.normalization.apply(obs, &mut x);
+        self.forward_with(obs, action, &mut Buffers::new());
+    }
+
+    /// Computes the action for `obs` in the caller's `buffers`.
+    pub fn forward_with(
+        &self,
+        obs: &[f32; OBS],
+        action: &mut [f32; ACT],
+        buffers: &mut Buffers<L::Code, OBS, H1, H2, H3>,
+    ) {
+        let Buffers { x, q, h1, h2, h3 } = buffers;
+        self.net.normalization.apply(obs, x);
         let [l1, l2, l3, out] = &self.net.layers;
-        let mut q = Codes::<L::Code, OBS>::new();
-        l1.quantize_input(&x, &mut q.0);
-        let mut h1 = Codes::<L::Code, H1>::new();
+        l1.quantize_input(x, &mut q.0);
         l1.forward(&q.0, &mut h1.0);
-        let mut h2 = Codes::<L::Code, H2>::new();
         l2.forward(&h1.0, &mut h2.0);
-        let mut h3 = Codes::<L::Code, H3>::new();
         l3.forward(&h2.0, &mut h3.0);
         out.forward_output(&h3.0, action);
         self.net.scaling.apply(action);

@@ -37,7 +37,7 @@ pub mod scaling;
 pub mod tanh;
 pub mod upgrade;
 
-pub use actor::{Actor1, Actor2, Actor3};
+pub use actor::{Actor1, Actor2, Actor3, Buffers};
 pub use error::{Dim, HeaderField, NameList, PolicyError, QuantFault, Section};
 pub use float32::DenseF32;
 pub use format::{

@@ -15,7 +15,7 @@ use rlfc_core::policy::probe::{PROBE_SAMPLES, PROBE_SEED, next_probe};
 mod policy {
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
 }
-use policy::{ACT, Actor, FIXED_POINT, OBS, POLICY};
+use policy::{ACT, Actor, Buffers, FIXED_POINT, OBS, POLICY};
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
@@ -23,11 +23,12 @@ fn main() -> ! {
     let actor = rlfc_qemu::boot_actor(POLICY, Actor::new);
     let mut state = PROBE_SEED;
     let (mut obs, mut action) = ([0.0f32; OBS], [0.0f32; ACT]);
+    let mut buffers = Buffers::new();
     let mut worst = 0;
     for _ in 0..PROBE_SAMPLES {
         obs.iter_mut().for_each(|o| *o = next_probe(&mut state));
         let start = clock.now();
-        actor.forward(&obs, &mut action);
+        actor.forward_with(&obs, &mut action, &mut buffers);
         worst = worst.max(clock.now() - start);
         for a in &action {
             hprint!("{:08x} ", a.to_bits());

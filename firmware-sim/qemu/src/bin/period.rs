@@ -29,14 +29,14 @@ use rlfc_core::policy::probe::{PROBE_SAMPLES, PROBE_SEED, next_probe};
 mod policy {
     include!(concat!(env!("OUT_DIR"), "/policy.rs"));
 }
-use policy::{ACT, Actor, FIXED_POINT, OBS, POLICY};
+use policy::{ACT, Actor, Buffers, FIXED_POINT, OBS, POLICY};
 
 /// The actor as the control loop's controller (as in src/bin/control.rs).
-struct Net(Actor);
+struct Net(Actor, Buffers);
 
 impl Controller<OBS, ACT> for Net {
     fn act(&mut self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        self.0.forward(obs, action);
+        self.0.forward_with(obs, action, &mut self.1);
     }
 }
 
@@ -101,7 +101,7 @@ fn main() -> ! {
         Err(_) => panic!("the policy in flash is damaged"),
     };
     let actor = rlfc_qemu::boot_actor(POLICY, Actor::new);
-    let mut firmware = ControlFirmware::<_, OBS, ACT>::new(Net(actor), FIXED_POINT);
+    let mut firmware = ControlFirmware::<_, OBS, ACT>::new(Net(actor, Buffers::new()), FIXED_POINT);
     let mut board = Memory {
         clock: &clock,
         sent: Sent([0; MAX_FRAME]),
@@ -122,6 +122,7 @@ fn main() -> ! {
     let mut state = PROBE_SEED;
     let mut worst = Worst::default();
     let mut obs = [0.0f32; OBS];
+    let mut buffers = Buffers::new();
     for seq in 0..PROBE_SAMPLES as u32 {
         obs.iter_mut().for_each(|o| *o = next_probe(&mut state));
         let mut values = heapless::Vec::new();
@@ -145,8 +146,13 @@ fn main() -> ! {
 
         let step = firmware.control().stats().total_ticks - before.total_ticks;
         let mut action = [0.0f32; ACT];
+        // Buffers of its own, as the controller's: kept from one pass to the next.
         let forward_start = clock.now();
-        firmware.control().controller().0.forward(&obs, &mut action);
+        firmware
+            .control()
+            .controller()
+            .0
+            .forward_with(&obs, &mut action, &mut buffers);
         let forward = clock.now() - forward_start;
         let mut x = [0.0f32; OBS];
         let edges_start = clock.now();
