@@ -11,12 +11,14 @@ mod policy {
 }
 use policy::{ACT, Actor, Buffers, FIXED_POINT, OBS, POLICY};
 
-/// The actor as the control loop's controller: weights read in place from flash.
-struct Net(Actor, Buffers);
+/// The actor as the control loop's controller: weights read in place from flash, the pass
+/// buffers kept from one step to the next (in `main`'s frame: the firmware moves by value into
+/// its loop, and buffers inside it would be copied on the way).
+struct Net<'b>(Actor, &'b mut Buffers);
 
-impl Controller<OBS, ACT> for Net {
+impl Controller<OBS, ACT> for Net<'_> {
     fn act(&mut self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        self.0.forward_with(obs, action, &mut self.1);
+        self.0.forward_with(obs, action, self.1);
     }
 }
 
@@ -24,5 +26,9 @@ impl Controller<OBS, ACT> for Net {
 fn main() -> ! {
     // Every check of the file, CRC included, once at boot.
     let actor = rlfc_qemu::boot_actor(POLICY, Actor::new);
-    rlfc_qemu::run(ControlFirmware::<_, OBS, ACT>::new(Net(actor, Buffers::new()), FIXED_POINT))
+    let mut buffers = Buffers::new();
+    rlfc_qemu::run(ControlFirmware::<_, OBS, ACT>::new(
+        Net(actor, &mut buffers),
+        FIXED_POINT,
+    ))
 }

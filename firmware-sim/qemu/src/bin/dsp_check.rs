@@ -148,7 +148,8 @@ fn main() -> ! {
         // The int16 layer loop: 0 to 3 whole panels over the same input.
         let groups = inputs.div_ceil(2);
         let count = rng.below(4);
-        let start: [i64; 12] = core::array::from_fn(|_| ((rng.next() as i32) as i64) << rng.below(9));
+        let start: [i64; 12] =
+            core::array::from_fn(|_| ((rng.next() as i32) as i64) << rng.below(9));
         let panels: &[GroupI16] = &i16_panel.0[..count * groups];
         // Biases for all rows but 0 to 3 of the last panel.
         let rows = (4 * count).saturating_sub(rng.below(4));

@@ -32,11 +32,11 @@ mod policy {
 use policy::{ACT, Actor, Buffers, FIXED_POINT, OBS, POLICY};
 
 /// The actor as the control loop's controller (as in src/bin/control.rs).
-struct Net(Actor, Buffers);
+struct Net<'b>(Actor, &'b mut Buffers);
 
-impl Controller<OBS, ACT> for Net {
+impl Controller<OBS, ACT> for Net<'_> {
     fn act(&mut self, obs: &[f32; OBS], action: &mut [f32; ACT]) {
-        self.0.forward_with(obs, action, &mut self.1);
+        self.0.forward_with(obs, action, self.1);
     }
 }
 
@@ -101,7 +101,8 @@ fn main() -> ! {
         Err(_) => panic!("the policy in flash is damaged"),
     };
     let actor = rlfc_qemu::boot_actor(POLICY, Actor::new);
-    let mut firmware = ControlFirmware::<_, OBS, ACT>::new(Net(actor, Buffers::new()), FIXED_POINT);
+    let mut pass = Buffers::new();
+    let mut firmware = ControlFirmware::<_, OBS, ACT>::new(Net(actor, &mut pass), FIXED_POINT);
     let mut board = Memory {
         clock: &clock,
         sent: Sent([0; MAX_FRAME]),
