@@ -436,11 +436,15 @@ unsafe fn panels_i16(
 }
 
 /// [`crate::requantize_s64_in_place`] for every channel, one pass: `LDRD` of the sum, the
-/// multiplier reduced to Q15 (`USAT`), the shift to `k - 1` (`USAT` to 0..63), `UMULL` and
-/// `MLA` for the 64-bit product, the rounding constant added in two halves, the 64-bit shift
-/// by `k` from three register shifts, the saturation check on the high word (27 instructions per
-/// channel; the ARM register shifts give 0, or the sign, for amounts of 32 or more, which
-/// the portable code reproduces).
+/// multiplier reduced to Q15 (`USAT`), then one of three paths by `a = shift + 17`:
+///
+/// - `a` in 0..=16 (`k = 32 - a` at most 32): the multiplier scaled to `m15 << a` and the
+///   product's top word taken with its rounding by `UMAAL` + `SMLAL` (the 96-bit product), the
+///   saturation checked on its high word (20 instructions per channel with the loop);
+/// - `a < 0` (`k = 32 + s` above 32, `s = -a`): the product's high word by `UMULL` + `MLA`, which
+///   holds it whole inside the decoder's bounds, then `+ 2^(s-1)` and `>> s` (23);
+/// - `a > 16` (`shift >= 0`, which no quantizer of rlfc writes): the 64-bit shift by `k` from
+///   three register shifts (about 40).
 #[inline]
 pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
     let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
@@ -459,38 +463,70 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
             "1:",
             "ldrd {lo}, {hi}, [{src}], #8",
             "ldr {m}, [{mp}], #4",
-            "ldr {k}, [{sp}], #4",
+            "ldr {a}, [{sp}], #4",
             "add {m}, {m}, #0x8000",
             "lsr {m}, {m}, #16",
             "usat {m}, #15, {m}",
-            "rsb {k}, {k}, #14",
-            "usat {k}, #6, {k}",
+            "add {a}, {a}, #17",
+            "cmp {a}, #16",
+            "bhi 3f",
+            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated.
+            "lsl {m}, {m}, {a}",
+            "mov {pl}, #0x80000000",
+            "mov {ph}, #0",
+            "umaal {pl}, {ph}, {lo}, {m}",
+            "mov {t}, #0",
+            "smlal {ph}, {t}, {hi}, {m}",
+            "cmp {t}, {ph}, asr #31",
+            "beq 2f",
+            "5:",
+            "asr {t}, {t}, #31",
+            "eor {ph}, {t}, #0x80000000",
+            "mvn {ph}, {ph}",
+            "2:",
+            "str {ph}, [{dst}], #4",
+            "cmp {src}, {end}",
+            "bne 1b",
+            "b 9f",
+            "3:",
+            "cmp {a}, #0",
+            "bgt 4f",
+            // k > 32: ((high word of sum * m15) + 2^(s-1)) >> s, s = -a.
+            "umull {pl}, {ph}, {lo}, {m}",
+            "mla {ph}, {hi}, {m}, {ph}",
+            "rsb {a}, {a}, #0",
+            "sub {t}, {a}, #1",
+            "mov {pl}, #1",
+            "lsl {t}, {pl}, {t}",
+            "add {ph}, {ph}, {t}",
+            "asr {ph}, {ph}, {a}",
+            "b 2b",
+            "4:",
+            // shift >= 0: k - 1 = clamp(14 - shift, 0, 63), the 64-bit shift by k.
+            "rsb {a}, {a}, #31",
+            "usat {a}, #6, {a}",
             "umull {pl}, {ph}, {lo}, {m}",
             "mla {ph}, {hi}, {m}, {ph}",
             "mov {lo}, #1",
-            "lsl {t}, {lo}, {k}",
+            "lsl {t}, {lo}, {a}",
             "adds {pl}, {pl}, {t}",
-            "sub {hi}, {k}, #32",
+            "sub {hi}, {a}, #32",
             "lsl {t}, {lo}, {hi}",
             "adc {ph}, {ph}, {t}",
-            "add {k}, {k}, #1",
-            "rsb {t}, {k}, #32",
+            "add {a}, {a}, #1",
+            "rsb {t}, {a}, #32",
             "lsl {m}, {ph}, {t}",
-            "lsr {t}, {pl}, {k}",
+            "lsr {t}, {pl}, {a}",
             "orr {m}, {m}, {t}",
-            "subs {t}, {k}, #32",
+            "subs {t}, {a}, #32",
             "it gt",
             "asrgt {m}, {ph}, {t}",
-            "asr {t}, {ph}, {k}",
+            "asr {t}, {ph}, {a}",
+            "mov {ph}, {m}",
             "cmp {t}, {m}, asr #31",
-            "beq 2f",
-            "asr {t}, {t}, #31",
-            "eor {m}, {t}, #0x80000000",
-            "mvn {m}, {m}",
-            "2:",
-            "str {m}, [{dst}], #4",
-            "cmp {src}, {end}",
-            "bne 1b",
+            "beq 2b",
+            "b 5b",
+            "9:",
             src = inout(reg) base => _,
             dst = inout(reg) base => _,
             mp = inout(reg) multiplier.as_ptr() => _,
@@ -499,7 +535,7 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
             lo = out(reg) _,
             hi = out(reg) _,
             m = out(reg) _,
-            k = out(reg) _,
+            a = out(reg) _,
             pl = out(reg) _,
             ph = out(reg) _,
             t = out(reg) _,

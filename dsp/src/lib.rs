@@ -134,11 +134,13 @@ fn each_pair<G>(
 /// pairs (an `[i64]` cast to `[i32]`); for every `i < n = min(words.len() / 2,
 /// multiplier.len(), shift.len())`, in increasing `i`, sum `i` becomes `words[i] = clamp((sum *
 /// m15 + 2^(k - 1)) >> k)` with `m15 = min((multiplier[i] + 2^15) >> 16, 2^15 - 1)` (the Q31
-/// multiplier rounded to Q15), `k = 15 - shift[i]`, the product and sum wrapping in 64 bits and
-/// the result saturated to i32. For `multiplier >= 0`, `shift` in `[-31, 14]` and `|sum| <
-/// 2^47` that is `arm_nn_requantize_s64` with saturation; outside, `k - 1` is taken as
-/// `clamp(14 - shift, 0, 63)` and shifts of 32 bits or more give 0 (or the sign), as ARM's
-/// register shifts do, so that both implementations give the same bits for every input.
+/// multiplier rounded to Q15), `k = 15 - shift[i]`, saturated to i32: exactly, for
+/// `multiplier >= 0`, `shift` in `[-31, 14]` and `|sum| < 2^47`. Outside those bounds the value
+/// is what the Cortex-M4F loop computes, and the portable code the same bits: for `shift` in
+/// `[-17, -1]` the exact value (`(sum * (m15 << (shift + 17)) + 2^31) >> 32` in 96 bits); below,
+/// `((sum * m15) >> 32) + 2^(s - 1)) >> s` with `s = -17 - shift`, the product wrapping in 64
+/// bits and the rest in 32; from 0 up, the 64-bit form with `k - 1 = clamp(14 - shift, 0, 63)`,
+/// wrapping, with ARM's register shifts (an amount of 32 or more gives 0, or the sign).
 #[inline]
 pub fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
     #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]

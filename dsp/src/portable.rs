@@ -157,7 +157,8 @@ fn asr(x: i32, n: u32) -> i32 {
     x.checked_shr(n & 255).unwrap_or(x >> 31)
 }
 
-/// See [`crate::requantize_s64_in_place`].
+/// See [`crate::requantize_s64_in_place`]: the arm.rs loop's three paths, instruction by
+/// instruction.
 #[inline]
 pub fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
     let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
@@ -166,27 +167,50 @@ pub fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i
             return;
         };
         let m15 = ((m as u32).wrapping_add(0x8000) >> 16).min(0x7FFF);
-        let k1 = 14i32.wrapping_sub(sh).clamp(0, 63) as u32;
-        let p = u64::from(lo as u32) * u64::from(m15);
-        let ph = ((p >> 32) as u32).wrapping_add((hi as u32).wrapping_mul(m15));
-        let (pl, carry) = (p as u32).overflowing_add(lsl(1, k1));
-        let ph = ph
-            .wrapping_add(lsl(1, k1.wrapping_sub(32)))
-            .wrapping_add(u32::from(carry));
-        let k = k1 + 1;
-        let mut r = lsl(ph, 32u32.wrapping_sub(k)) | lsr(pl, k);
-        if k > 32 {
-            r = asr(ph as i32, k - 32) as u32;
-        }
-        let high = asr(ph as i32, k);
-        let value = if high == (r as i32) >> 31 {
-            r as i32
+        let sum = (i64::from(hi) << 32) | i64::from(lo as u32);
+        let a = sh.wrapping_add(17);
+        let value = if (a as u32) <= 16 {
+            let q = i128::from(m15 << a);
+            saturate((i128::from(sum) * q + (1 << 31)) >> 32)
+        } else if a < 0 {
+            let s = a.wrapping_neg() as u32;
+            let high = (sum.wrapping_mul(i64::from(m15)) >> 32) as i32;
+            asr(high.wrapping_add(lsl(1, s.wrapping_sub(1)) as i32), s)
         } else {
-            (high >> 31) ^ 0x7FFF_FFFF
+            shift_64(lo, hi, m15, 14i32.wrapping_sub(sh).clamp(0, 63) as u32)
         };
         if let Some(w) = words.get_mut(i) {
             *w = value;
         }
+    }
+}
+
+/// `v` saturated to i32.
+#[inline(always)]
+fn saturate(v: i128) -> i32 {
+    v.clamp(i128::from(i32::MIN), i128::from(i32::MAX)) as i32
+}
+
+/// `(sum * m15 + 2^k1) >> (k1 + 1)`, the product and the sum wrapping in 64 bits, the shift
+/// from ARM register shifts, saturated to i32 on the high word.
+#[inline(always)]
+fn shift_64(lo: i32, hi: i32, m15: u32, k1: u32) -> i32 {
+    let p = u64::from(lo as u32) * u64::from(m15);
+    let ph = ((p >> 32) as u32).wrapping_add((hi as u32).wrapping_mul(m15));
+    let (pl, carry) = (p as u32).overflowing_add(lsl(1, k1));
+    let ph = ph
+        .wrapping_add(lsl(1, k1.wrapping_sub(32)))
+        .wrapping_add(u32::from(carry));
+    let k = k1 + 1;
+    let mut r = lsl(ph, 32u32.wrapping_sub(k)) | lsr(pl, k);
+    if k > 32 {
+        r = asr(ph as i32, k - 32) as u32;
+    }
+    let high = asr(ph as i32, k);
+    if high == (r as i32) >> 31 {
+        r as i32
+    } else {
+        (high >> 31) ^ 0x7FFF_FFFF
     }
 }
 
