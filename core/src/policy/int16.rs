@@ -309,16 +309,19 @@ impl<'a> DenseInt16<'a> {
         let Some(y) = y.get_mut(..n) else { return };
         let mut buf = None;
         let x = whole_blocks(x, &mut buf);
-        let mut y = y.iter_mut();
+        let mut y = y;
         let channels = (
             self.bias.get(..n).unwrap_or_default(),
             [self.multiplier, self.shift],
         );
         rlfc_dsp::dense_i16(panels, groups, x, channels, |values| {
-            // `values` first: it ends the zip without taking an output from `y`.
-            for (&v, y) in values.iter().zip(&mut y) {
+            // The chunk's outputs as a slice of the values' length: one loop bound, not two.
+            let at = values.len().min(y.len());
+            let (head, rest) = core::mem::take(&mut y).split_at_mut(at);
+            for (y, &v) in head.iter_mut().zip(values) {
                 *y = act(v);
             }
+            y = rest;
         });
     }
 
