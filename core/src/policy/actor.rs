@@ -628,6 +628,35 @@ mod tests {
         action.to_vec()
     }
 
+    /// [`typed`] for each of `observations` in turn, through one set of buffers that every
+    /// pass reuses (what the firmware does from step to step).
+    fn typed_reusing<
+        'a,
+        L: Layer<'a>,
+        const O: usize,
+        const H1: usize,
+        const H2: usize,
+        const A: usize,
+    >(
+        policy: &Policy<'a>,
+        observations: &[Vec<f32>],
+    ) -> Vec<Vec<f32>> {
+        let actor = Actor2::<L, O, H1, H2, A>::new(policy).unwrap();
+        let mut buffers = Buffers::<L::Code, O, H1, H2>::new();
+        observations
+            .iter()
+            .map(|obs| {
+                let mut action = [0.0f32; A];
+                actor.forward_with(
+                    obs.as_slice().try_into().unwrap(),
+                    &mut action,
+                    &mut buffers,
+                );
+                action.to_vec()
+            })
+            .collect()
+    }
+
     fn all_formats() -> [NumberFormat; 7] {
         [
             NumberFormat::F32,
@@ -640,8 +669,9 @@ mod tests {
         ]
     }
 
-    /// Every format's typed and runtime-sized actors of sizes `O-H1-H2-A` (random net `seed`)
-    /// against the formulas, bit for bit, on `rounds` random observations.
+    /// Every format's typed actor (fresh buffers and buffers reused from pass to pass) and
+    /// runtime-sized actor of sizes `O-H1-H2-A` (random net `seed`) against the formulas, bit
+    /// for bit, on `rounds` random observations.
     fn formulas<const O: usize, const H1: usize, const H2: usize, const A: usize>(
         seed: u64,
         rounds: usize,
@@ -651,14 +681,24 @@ mod tests {
             let policy = Policy::decode(&net.file).unwrap();
             let mut words = std::vec![0u32; policy.scratch_words()];
             let mut rng = Rng(seed * 77);
-            for _ in 0..rounds {
-                let obs: Vec<f32> = (0..O).map(|_| rng.float() * 0.3).collect();
-                let want = reference(&net, &obs);
-                let got = with_layer!(format, L => typed::<L, O, H1, H2, A>(&policy, &obs));
-                let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+            let observations: Vec<Vec<f32>> = (0..rounds)
+                .map(|_| (0..O).map(|_| rng.float() * 0.3).collect())
+                .collect();
+            let reused = with_layer!(format, L => {
+                typed_reusing::<L, O, H1, H2, A>(&policy, &observations)
+            });
+            let bits = |v: &[f32]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+            for (obs, reused) in observations.iter().zip(&reused) {
+                let want = reference(&net, obs);
+                let got = with_layer!(format, L => typed::<L, O, H1, H2, A>(&policy, obs));
                 assert_eq!(bits(&got), bits(&want), "{format} seed {seed}");
+                assert_eq!(
+                    bits(reused),
+                    bits(&want),
+                    "{format} seed {seed}, reused buffers"
+                );
                 let mut dynamic = [0.0f32; A];
-                policy.forward_dyn(&obs, &mut dynamic, &mut words).unwrap();
+                policy.forward_dyn(obs, &mut dynamic, &mut words).unwrap();
                 assert_eq!(bits(&dynamic), bits(&want), "{format} seed {seed}");
             }
         }
