@@ -67,6 +67,32 @@ impl<C: Copy + Default, const OBS: usize, const H1: usize, const H2: usize, cons
     }
 }
 
+/// The first layer's input: the normalized observation `x` quantized into `spare` (a buffer
+/// the first layer does not write: the second hidden layer's) with zeros up to a whole block of
+/// four codes, when the layer takes that as it is ([`Layer::WHOLE_BLOCK_INPUT`]), `x` ends in a
+/// partial block and `spare` has room; else into `q`.
+#[inline(always)]
+fn first_input<'b, 'a, L: Layer<'a>>(
+    l1: &L,
+    x: &[f32],
+    q: &'b mut [L::Code],
+    spare: &'b mut [L::Code],
+) -> &'b [L::Code] {
+    let n = x.len().next_multiple_of(4);
+    match spare.get_mut(..n) {
+        Some(block) if L::WHOLE_BLOCK_INPUT && n != x.len() => {
+            let (codes, padding) = block.split_at_mut(x.len());
+            l1.quantize_input(x, codes);
+            padding.fill(L::Code::default());
+            block
+        }
+        _ => {
+            l1.quantize_input(x, q);
+            q
+        }
+    }
+}
+
 /// What every actor holds: normalization, layers, action scaling.
 #[derive(Clone, Copy, Debug)]
 struct Net<'a, L, const N: usize> {
@@ -215,8 +241,8 @@ impl<'a, L: Layer<'a>, const OBS: usize, const H1: usize, const H2: usize, const
         let Buffers { x, q, h1, h2, .. } = buffers;
         self.net.normalization.apply(obs, x);
         let [l1, l2, out] = &self.net.layers;
-        l1.quantize_input(x, &mut q.0);
-        l1.forward(&q.0, &mut h1.0);
+        let input = first_input(l1, x, &mut q.0, &mut h2.0);
+        l1.forward(input, &mut h1.0);
         l2.forward(&h1.0, &mut h2.0);
         out.forward_output(&h2.0, action);
         self.net.scaling.apply(action);
@@ -271,8 +297,8 @@ impl<
         let Buffers { x, q, h1, h2, h3 } = buffers;
         self.net.normalization.apply(obs, x);
         let [l1, l2, l3, out] = &self.net.layers;
-        l1.quantize_input(x, &mut q.0);
-        l1.forward(&q.0, &mut h1.0);
+        let input = first_input(l1, x, &mut q.0, &mut h2.0);
+        l1.forward(input, &mut h1.0);
         l2.forward(&h1.0, &mut h2.0);
         l3.forward(&h2.0, &mut h3.0);
         out.forward_output(&h3.0, action);

@@ -378,6 +378,8 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
 
     const PATH: &'static str = "rlfc_core::policy::DenseInt16";
 
+    const WHOLE_BLOCK_INPUT: bool = true;
+
     fn reads(format: NumberFormat) -> bool {
         width(format).is_some()
     }

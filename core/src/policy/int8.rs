@@ -200,6 +200,8 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
 
     const PATH: &'static str = "rlfc_core::policy::DenseInt8";
 
+    const WHOLE_BLOCK_INPUT: bool = true;
+
     fn reads(format: NumberFormat) -> bool {
         format == NumberFormat::Int8
     }

@@ -195,6 +195,12 @@ pub trait Layer<'a>: Copy + Sized {
     /// names the actor's layer type with it).
     const PATH: &'static str;
 
+    /// Whether [`Layer::forward`] takes an input longer than the layer's, zeros past its inputs
+    /// up to a whole block of four codes, as it is (its kernels take whole blocks; an input
+    /// that ends in a partial block it would copy). The typed actors then quantize the
+    /// observation into such a block.
+    const WHOLE_BLOCK_INPUT: bool = false;
+
     /// Whether this type reads layers of `format`.
     fn reads(format: NumberFormat) -> bool;
 
