@@ -125,29 +125,66 @@ macro_rules! pass_i16 {
     };
 }
 
-/// int8 weights, i32 sums, one block: 4 inputs, one group of the 4 rows.
+/// int8 weights, i32 sums, one block: 4 inputs, one group of the 4 rows, the rows' sums in
+/// the four registers named (operands, or r0-r3 where the sums are loaded and stored with
+/// `LDM` / `STM`).
 macro_rules! i8_i32_block {
     () => {
+        i8_i32_block!("{c0}", "{c1}", "{c2}", "{c3}")
+    };
+    ($c0:literal, $c1:literal, $c2:literal, $c3:literal) => {
         concat!(
             "ldrd {x01}, {x23}, [{x}], #8\n",
             "ldrd {a}, {b}, [{w}], #8\n",
             "sxtb16 {t}, {a}\n",
-            "smlad {c0}, {t}, {x01}, {c0}\n",
+            "smlad ",
+            $c0,
+            ", {t}, {x01}, ",
+            $c0,
+            "\n",
             "sxtb16 {a}, {a}, ror #8\n",
-            "smlad {c0}, {a}, {x23}, {c0}\n",
+            "smlad ",
+            $c0,
+            ", {a}, {x23}, ",
+            $c0,
+            "\n",
             "sxtb16 {t}, {b}\n",
-            "smlad {c1}, {t}, {x01}, {c1}\n",
+            "smlad ",
+            $c1,
+            ", {t}, {x01}, ",
+            $c1,
+            "\n",
             "sxtb16 {b}, {b}, ror #8\n",
-            "smlad {c1}, {b}, {x23}, {c1}\n",
+            "smlad ",
+            $c1,
+            ", {b}, {x23}, ",
+            $c1,
+            "\n",
             "ldrd {a}, {b}, [{w}], #8\n",
             "sxtb16 {t}, {a}\n",
-            "smlad {c2}, {t}, {x01}, {c2}\n",
+            "smlad ",
+            $c2,
+            ", {t}, {x01}, ",
+            $c2,
+            "\n",
             "sxtb16 {a}, {a}, ror #8\n",
-            "smlad {c2}, {a}, {x23}, {c2}\n",
+            "smlad ",
+            $c2,
+            ", {a}, {x23}, ",
+            $c2,
+            "\n",
             "sxtb16 {t}, {b}\n",
-            "smlad {c3}, {t}, {x01}, {c3}\n",
+            "smlad ",
+            $c3,
+            ", {t}, {x01}, ",
+            $c3,
+            "\n",
             "sxtb16 {b}, {b}, ror #8\n",
-            "smlad {c3}, {b}, {x23}, {c3}\n",
+            "smlad ",
+            $c3,
+            ", {b}, {x23}, ",
+            $c3,
+            "\n",
         )
     };
 }
@@ -614,6 +651,384 @@ pub(crate) fn dense_i16(
         let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
         requantize_s64_in_place(words, multiplier, shift);
         out(words.get(..bias.len()).unwrap_or_default());
+    }
+    true
+}
+
+/// int8, whole panels of a layer in one asm loop: for each panel its four sums started from
+/// their biases (`LDM` to r0-r3), the unrolled blocks of [`dot_i8_i32_blocks`] over the input's
+/// groups but the last, the last group from a copy of its inputs on the stack (zeros past the
+/// input's end), the sums stored (`STM`). The pass's constants live in 32 bytes of stack: `[sp]`
+/// the input, `[sp, #4]` the groups but one, `[sp, #8]` the next panel's sums, `[sp, #12]` the
+/// end of the sums, `[sp, #16]` the distance from the sums to the biases, `[sp, #24]` the last
+/// group's four inputs (`last`, two halfwords a word). The weight pointer runs on from one
+/// panel to the next (a panel's four rows are one pass).
+///
+/// # Safety
+///
+/// `x` word aligned with `4 * (groups - 1)` readable inputs, `groups >= 1`; `panels` word
+/// aligned with `count * groups` readable groups; `bias` and `sums` with `4 * count` readable
+/// and writable sums (word aligned, as i32 is), `count >= 1`.
+#[inline(always)]
+unsafe fn panels_i8(
+    panels: *const GroupI8,
+    (groups, x, last): (usize, *const i16, [u32; 2]),
+    bias: *const i32,
+    sums: *mut i32,
+    count: usize,
+) {
+    let end = sums.wrapping_add(4 * count);
+    let distance = (bias as usize).wrapping_sub(sums as usize);
+    // SAFETY: per panel: 16 bytes of `bias` read and of `sums` written at the panel's sums
+    // (`sums + 16p` and the distance), then `groups - 1` blocks that read 8 bytes of `x` and
+    // one 16-byte group each, and one block that reads the 8 bytes of `last` on the stack and
+    // the panel's last group, all within `x` (`4 * (groups - 1)` inputs) and the panel;
+    // `count` panels, up to `end`: what the caller guarantees, word aligned, as LDRD, LDM and
+    // STM require. The 32 bytes of stack are released before the end; no other memory is
+    // written, only the declared registers and the flags.
+    unsafe {
+        asm!(
+            "sub sp, sp, #32",
+            "str {x}, [sp]",
+            "str {n}, [sp, #4]",
+            "str {a}, [sp, #8]",
+            "str {b}, [sp, #12]",
+            "str {t}, [sp, #16]",
+            "strd {x01}, {x23}, [sp, #24]",
+            "1:",
+            "ldr {a}, [sp, #8]",
+            "ldr {b}, [sp, #16]",
+            "add {b}, {b}, {a}",
+            "ldm {b}, {{r0-r3}}",
+            "ldr {x}, [sp]",
+            "ldr {n}, [sp, #4]",
+            unrolled!(i8_i32_block!("r0", "r1", "r2", "r3")),
+            "add {x}, sp, #24",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "ldr {a}, [sp, #8]",
+            "stm {a}!, {{r0-r3}}",
+            "str {a}, [sp, #8]",
+            "ldr {b}, [sp, #12]",
+            "cmp {a}, {b}",
+            "bne 1b",
+            "add sp, sp, #32",
+            x = inout(reg) x => _,
+            w = inout(reg) panels => _,
+            n = inout(reg) groups - 1 => _,
+            a = inout(reg) sums => _,
+            b = inout(reg) end => _,
+            t = inout(reg) distance => _,
+            x01 = inout(reg) last[0] => _,
+            x23 = inout(reg) last[1] => _,
+            out("r0") _,
+            out("r1") _,
+            out("r2") _,
+            out("r3") _,
+        );
+    }
+}
+
+/// One channel of the int8 requantization's loop: the sum `{v}`, the multiplier `{m}` and the
+/// shift loaded; for a negative shift (`MVNS` gives `k = -shift - 1 >= 0`) the 64-bit start
+/// `2^30 + 2^31 c` with `c = 2^k - [v < 0]`, `SMLAL` of `v * m` onto it and the high word
+/// shifted by `k` (12 instructions with the loads); for a shift from 0 up (label `$slow`, back
+/// to `$back`), `v << shift` saturated and `(x * m + 2^30) >> 31`. `$tail` stores the value in
+/// `{hi}`.
+macro_rules! requantize_i8_channel {
+    ($tail:expr, $slow:literal, $back:literal) => {
+        concat!(
+            "ldr {v}, [{src}], #4\n",
+            "ldr {m}, [{mp}], #4\n",
+            "ldr {k}, [{sh}], #4\n",
+            "mvns {k}, {k}\n",
+            "bmi ",
+            $slow,
+            "f\n",
+            "lsl {c}, {one}, {k}\n",
+            "add {c}, {c}, {v}, asr #31\n",
+            "asr {hi}, {c}, #1\n",
+            "lsl {c}, {c}, #31\n",
+            "orr {c}, {c}, #0x40000000\n",
+            "smlal {c}, {hi}, {v}, {m}\n",
+            "asr {hi}, {hi}, {k}\n",
+            $back,
+            ":\n",
+            $tail,
+        )
+    };
+}
+
+/// The shift-from-0-up path of [`requantize_i8_channel!`]: `x = v << shift`, saturated to v's
+/// sign when it does not shift back, then `(x * m + 2^30) >> 31`, back to label `$back`.
+macro_rules! requantize_i8_slow {
+    ($slow:literal, $back:literal) => {
+        concat!(
+            $slow,
+            ":\n",
+            "mvn {k}, {k}\n",
+            "lsl {c}, {v}, {k}\n",
+            "asr {hi}, {c}, {k}\n",
+            "cmp {hi}, {v}\n",
+            "beq 8f\n",
+            "asr {c}, {v}, #31\n",
+            "eor {c}, {c}, #0x80000000\n",
+            "mvn {c}, {c}\n",
+            "8:\n",
+            "mov {v}, #0x40000000\n",
+            "mov {hi}, #0\n",
+            "smlal {v}, {hi}, {c}, {m}\n",
+            "lsl {hi}, {hi}, #1\n",
+            "orr {hi}, {hi}, {v}, lsr #31\n",
+            "b ",
+            $back,
+            "b\n",
+        )
+    };
+}
+
+/// The int8 requantization's loop over `{src} .. {end}`, two channels per pass
+/// ([`requantize_i8_channel!`] twice; an odd count enters at the second), `$tail` storing each
+/// value.
+macro_rules! requantize_i8 {
+    ($tail:expr) => {
+        concat!(
+            "sub {c}, {end}, {src}\n",
+            "tst {c}, #4\n",
+            "bne 2f\n",
+            "1:\n",
+            requantize_i8_channel!($tail, "4", "3"),
+            "2:\n",
+            requantize_i8_channel!($tail, "6", "5"),
+            "cmp {src}, {end}\n",
+            "bne 1b\n",
+            "b 9f\n",
+            requantize_i8_slow!("4", "3"),
+            requantize_i8_slow!("6", "5"),
+            "9:\n",
+        )
+    };
+}
+
+/// [`crate::requantize_i8_in_place`] for every channel: [`requantize_i8!`] with the value
+/// stored over its sum (13 instructions per channel with the loop, for a negative shift).
+#[inline]
+pub(crate) fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    let n = values.len().min(multiplier.len()).min(shift.len());
+    if n == 0 {
+        return;
+    }
+    let base = values.as_mut_ptr();
+    // SAFETY: the loop reads value, multiplier and shift `i` and writes value `i` (the 4 bytes
+    // before the advanced pointer), for `i < n`: within the three slices. Writes only the
+    // declared registers and the flags.
+    unsafe {
+        asm!(
+            requantize_i8!("str {hi}, [{src}, #-4]\n"),
+            src = inout(reg) base => _,
+            mp = inout(reg) multiplier.as_ptr() => _,
+            sh = inout(reg) shift.as_ptr() => _,
+            end = in(reg) base.wrapping_add(n),
+            one = in(reg) 1u32,
+            v = out(reg) _,
+            m = out(reg) _,
+            k = out(reg) _,
+            c = out(reg) _,
+            hi = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`crate::requantize_i8_codes`] for every channel: [`requantize_i8!`], then `USAT` to 0 and
+/// up for ReLU, `QADD` of the zero point, `SSAT` to int8 and `STRH` of the code (16 instructions
+/// per channel with the loop for a negative shift, 17 with ReLU).
+#[inline]
+pub(crate) fn requantize_i8_codes(
+    sums: &[i32],
+    multiplier: &[i32],
+    shift: &[i32],
+    codes: crate::Int8Codes,
+    y: &mut [i16],
+) {
+    let n = sums
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    if n == 0 {
+        return;
+    }
+    let end = sums.as_ptr().wrapping_add(n);
+    macro_rules! codes {
+        ($relu:expr) => {
+            // SAFETY: the loop reads sum, multiplier and shift `i` and writes code `i` of `y`
+            // (2 bytes), for `i < n`: within the four slices. Writes only the declared
+            // registers and the flags.
+            unsafe {
+                asm!(
+                    requantize_i8!(concat!(
+                        $relu,
+                        "qadd {hi}, {hi}, {zp}\n",
+                        "ssat {hi}, #8, {hi}\n",
+                        "strh {hi}, [{dst}], #2\n",
+                    )),
+                    src = inout(reg) sums.as_ptr() => _,
+                    mp = inout(reg) multiplier.as_ptr() => _,
+                    sh = inout(reg) shift.as_ptr() => _,
+                    dst = inout(reg) y.as_mut_ptr() => _,
+                    end = in(reg) end,
+                    zp = in(reg) codes.zero,
+                    one = in(reg) 1u32,
+                    v = out(reg) _,
+                    m = out(reg) _,
+                    k = out(reg) _,
+                    c = out(reg) _,
+                    hi = out(reg) _,
+                    options(nostack),
+                );
+            }
+        };
+    }
+    if codes.relu {
+        codes!("usat {hi}, #31, {hi}\n");
+    } else {
+        codes!("");
+    }
+}
+
+/// Rows of [`crate::dense_i8`]'s buffer: the sums of this many output channels at a time (512
+/// B of stack, not zeroed).
+const CHUNK_I8: usize = 128;
+
+/// Whether [`panels_i8`] takes a layer of `outputs` channels: word aligned, every panel there,
+/// the input past the groups but the last (the last group's inputs may end early).
+#[inline(always)]
+fn fits_i8(panels: &[GroupI8], groups: usize, x: &[i16], outputs: usize) -> bool {
+    groups > 0
+        && x.len() > 4 * (groups - 1)
+        && panels.len() >= outputs.div_ceil(4) * groups
+        && word_aligned(x.as_ptr())
+        && word_aligned(panels.as_ptr())
+}
+
+/// The input as [`panels_i8`] takes it: `groups`, the input, and the last group's four inputs
+/// (0 past the end of `x`) as two words of two halfwords.
+#[inline(always)]
+fn input_i8(groups: usize, x: &[i16]) -> (usize, *const i16, [u32; 2]) {
+    let last = x.get(4 * (groups - 1)..).unwrap_or_default();
+    let code = |j: usize| last.get(j).map_or(0, |&v| u32::from(v as u16));
+    (
+        groups,
+        x.as_ptr(),
+        [code(0) | code(1) << 16, code(2) | code(3) << 16],
+    )
+}
+
+/// Chunk `k`'s sums ([`crate::dot_i8_panels`]) in `buf` by [`panels_i8`]: its whole panels,
+/// then the partial one with its biases padded by zeros; the rows written (whole panels).
+/// `panels` and `input` ([`input_i8`]) of a layer that [`fits_i8`], with chunk `k`.
+#[inline(always)]
+fn chunk_i8<'b>(
+    panels: &[GroupI8],
+    input: (usize, *const i16, [u32; 2]),
+    k: usize,
+    bias: &[i32],
+    buf: &'b mut [core::mem::MaybeUninit<i32>; CHUNK_I8],
+) -> &'b mut [i32] {
+    let bias = bias.get(..CHUNK_I8).unwrap_or(bias);
+    let rows = bias.len().next_multiple_of(4);
+    let groups = input.0;
+    let first = k * (CHUNK_I8 / 4) * groups;
+    let sums = buf.as_mut_ptr().cast::<i32>();
+    let whole = bias.len() / 4;
+    if whole > 0 {
+        // SAFETY: panels `first / groups ..` hold `whole` panels (`fits_i8`: `panels` covers
+        // every panel of the layer); `4 * whole <= CHUNK_I8` rows of `bias` and `buf`.
+        unsafe {
+            panels_i8(
+                panels.as_ptr().wrapping_add(first),
+                input,
+                bias.as_ptr(),
+                sums,
+                whole,
+            )
+        };
+    }
+    if let Some(rest) = bias.get(4 * whole..).filter(|r| !r.is_empty()) {
+        let mut padded = [0i32; 4];
+        for (p, &b) in padded.iter_mut().zip(rest) {
+            *p = b;
+        }
+        // SAFETY: the chunk's last panel is within `panels`; rows `4 * whole .. rows <=
+        // CHUNK_I8` of `buf`.
+        unsafe {
+            panels_i8(
+                panels.as_ptr().wrapping_add(first + whole * groups),
+                input,
+                padded.as_ptr(),
+                sums.wrapping_add(4 * whole),
+                1,
+            )
+        };
+    }
+    // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial one).
+    unsafe { core::slice::from_raw_parts_mut(sums, rows) }
+}
+
+/// [`crate::dense_i8`] on the Cortex-M4F: each chunk's sums ([`chunk_i8`]) in a buffer of
+/// [`CHUNK_I8`] rows left uninitialized, requantized in place ([`requantize_i8_in_place`]);
+/// `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i8(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) -> bool {
+    if !fits_i8(panels, groups, x, bias.len()) {
+        return false;
+    }
+    let input = input_i8(groups, x);
+    let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
+    let chunks = bias
+        .chunks(CHUNK_I8)
+        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)));
+    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+        let sums = chunk_i8(panels, input, k, bias, &mut buf);
+        requantize_i8_in_place(sums, multiplier, shift);
+        out(sums.get(..bias.len()).unwrap_or_default());
+    }
+    true
+}
+
+/// [`crate::dense_i8_codes`] on the Cortex-M4F: each chunk's sums ([`chunk_i8`]) to codes
+/// ([`requantize_i8_codes`]); `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i8_codes(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    codes: crate::Int8Codes,
+    y: &mut [i16],
+) -> bool {
+    if !fits_i8(panels, groups, x, bias.len()) {
+        return false;
+    }
+    let n = bias.len().min(y.len());
+    let (Some(bias), Some(y)) = (bias.get(..n), y.get_mut(..n)) else {
+        return true;
+    };
+    let input = input_i8(groups, x);
+    let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
+    let chunks = bias
+        .chunks(CHUNK_I8)
+        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)))
+        .zip(y.chunks_mut(CHUNK_I8));
+    for (k, ((bias, (multiplier, shift)), y)) in chunks.enumerate() {
+        let sums = chunk_i8(panels, input, k, bias, &mut buf);
+        requantize_i8_codes(sums, multiplier, shift, codes, y);
     }
     true
 }

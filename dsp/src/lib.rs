@@ -158,6 +158,142 @@ pub fn dot_i8_i32(panel: &[GroupI8], x: &[i16], acc: &mut [i32; 4]) {
     portable::dot_i8_i32(panel, x, acc);
 }
 
+/// int8 weights, int16 inputs, i32 sums, every row of a layer's panels: with `groups` groups
+/// to a panel, `sums[r] = bias[r] + sum_g sum_j w[r / 4][g][r % 4][j] * x[4g + order[j]]`
+/// (wrapping) for every `r < sums.len()` (`bias[r]` read as 0 past its end), a panel at a time
+/// through [`dot_i8_i32`] (on the Cortex-M4F its asm for the whole blocks, the portable code for
+/// the rest). [`dense_i8`] takes it for the layers its own asm loop cannot (unaligned operands,
+/// an input that ends in a partial group).
+#[inline]
+pub fn dot_i8_panels(panels: &[GroupI8], groups: usize, x: &[i16], bias: &[i32], sums: &mut [i32]) {
+    each_panel(panels, groups, bias, sums, |panel, acc| {
+        dot_i8_i32(panel, x, acc)
+    });
+}
+
+/// A dense int8 layer's channels: for every output channel `o < bias.len()` its sum `bias[o] +
+/// sum_g sum_j w[o / 4][g][o % 4][j] * x[4g + order[j]]` ([`dot_i8_panels`]) requantized
+/// ([`requantize_i8_in_place`] with `multiplier[o]`, `shift[o]`); `out` takes the values in
+/// channel order, a chunk of channels at a time (128 on the Cortex-M4F, 32 in the portable
+/// code).
+#[inline(always)]
+pub fn dense_i8(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    if arm::dense_i8(panels, groups, x, channels, &mut out) {
+        return;
+    }
+    portable::dense_i8_with(dot_i8_panels, panels, groups, x, channels, &mut out);
+}
+
+/// [`dense_i8`] to int8 codes: `y[o] = codes.code(v[o])` for every output channel `o <
+/// min(bias.len(), y.len())`, `v[o]` the requantized value ([`requantize_i8_codes`]).
+#[inline(always)]
+pub fn dense_i8_codes(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    codes: Int8Codes,
+    y: &mut [i16],
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    if arm::dense_i8_codes(panels, groups, x, channels, codes, y) {
+        return;
+    }
+    portable::dense_i8_codes_with(dot_i8_panels, panels, groups, x, channels, codes, y);
+}
+
+/// The int8 requantization, CMSIS-NN's `arm_nn_requantize` inside the policy decoder's bounds:
+/// for every `i < n = min(values.len(), multiplier.len(), shift.len())` the sum `v = values[i]`
+/// becomes `v * multiplier[i] * 2^(shift[i] - 31)` rounded twice, as
+/// `rlfc_core::policy::int8::requantize` does it for `multiplier >= 0` and `shift` in `[-31,
+/// 30]`:
+///
+/// - `shift < 0`, `e = -shift`: `h = (v * m + 2^30) >> 31`, then `h / 2^e` rounded half away
+///   from zero, computed in one 64-bit sum as `(v * m + 2^30 + 2^31 c) >> (31 + e)` with `c =
+///   2^(e - 1) - [v < 0]` (for `m >= 0` the sign of `v` decides the rounding as the sign of `h`
+///   does);
+/// - `shift >= 0`: `x = v * 2^shift` saturated, then `(x * m + 2^30) >> 31`.
+///
+/// Outside those bounds the value is what the Cortex-M4F loop computes, and the portable code
+/// the same bits: the 64-bit sums wrap, and the shifts are ARM's register shifts (the amount's
+/// low byte; 32 or more gives 0, or the sign).
+#[inline]
+pub fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    arm::requantize_i8_in_place(values, multiplier, shift);
+    #[cfg(not(all(feature = "cortex-m4f", target_arch = "arm")))]
+    portable::requantize_i8_in_place(values, multiplier, shift);
+}
+
+/// [`requantize_i8_in_place`]'s values of `sums` as int8 codes: `y[i] = codes.code(v)` for every
+/// `i < min(sums.len(), multiplier.len(), shift.len(), y.len())`.
+#[inline]
+pub fn requantize_i8_codes(
+    sums: &[i32],
+    multiplier: &[i32],
+    shift: &[i32],
+    codes: Int8Codes,
+    y: &mut [i16],
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    arm::requantize_i8_codes(sums, multiplier, shift, codes, y);
+    #[cfg(not(all(feature = "cortex-m4f", target_arch = "arm")))]
+    portable::requantize_i8_codes(sums, multiplier, shift, codes, y);
+}
+
+/// An int8 layer's output codes from its requantized values: the output zero point added,
+/// ReLU's lower bound, the int8 range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Int8Codes {
+    /// The output zero point, added with saturation.
+    pub zero: i32,
+    /// Whether negative values become 0 first (ReLU).
+    pub relu: bool,
+}
+
+impl Int8Codes {
+    /// `clamp((relu ? max(v, 0) : v) + zero, -128, 127)`, the sum saturated to i32. For `zero`
+    /// in `[-128, 127]` ReLU's code is `max(clamp(v + zero, -128, 127), zero)`, as CMSIS-NN
+    /// clamps a fused ReLU.
+    #[inline(always)]
+    pub fn code(self, v: i32) -> i16 {
+        let v = if self.relu { v.max(0) } else { v };
+        v.saturating_add(self.zero).clamp(-128, 127) as i16
+    }
+}
+
+/// Runs `panel(panel, acc)` for every panel of `sums` (the last may hold fewer than four rows),
+/// with the panel's groups (`groups` of `panels`, those it holds) and its rows' sums started at
+/// their biases (`bias[r]`, 0 past its end).
+#[inline(always)]
+fn each_panel<G>(
+    panels: &[G],
+    groups: usize,
+    bias: &[i32],
+    sums: &mut [i32],
+    mut panel: impl FnMut(&[G], &mut [i32; 4]),
+) {
+    for (p, rows) in sums.chunks_mut(4).enumerate() {
+        let end = ((p + 1) * groups).min(panels.len());
+        let weights = panels.get((p * groups).min(end)..end).unwrap_or_default();
+        let acc = &mut [0; 4];
+        for (r, a) in acc.iter_mut().enumerate() {
+            *a = bias.get(4 * p + r).copied().unwrap_or(0);
+        }
+        panel(weights, acc);
+        for (s, &a) in rows.iter_mut().zip(acc.iter()) {
+            *s = a;
+        }
+    }
+}
+
 /// int8 weights, int16 inputs, i64 sums, two rows of the panel (`half` as in [`dot_i16`]).
 /// Exact.
 #[inline]

@@ -2,7 +2,7 @@
 //! host runs. On the Cortex-M4F they compute what the asm leaves over (the inputs past the last
 //! whole block).
 
-use super::{GroupF32, GroupI8, GroupI16, INT8_ORDER};
+use super::{GroupF32, GroupI8, GroupI16, INT8_ORDER, Int8Codes};
 
 /// Input `i` of `x`, or 0 past its end.
 #[inline(always)]
@@ -136,6 +136,153 @@ pub(crate) fn dense_i16_with(
         }
         requantize_s64_in_place(&mut words, multiplier, shift);
         out(words.get(..bias.len()).unwrap_or_default());
+    }
+}
+
+/// See [`crate::dot_i8_panels`].
+#[inline]
+pub fn dot_i8_panels(panels: &[GroupI8], groups: usize, x: &[i16], bias: &[i32], sums: &mut [i32]) {
+    crate::each_panel(panels, groups, bias, sums, |panel, acc| {
+        dot_i8_i32(panel, x, acc)
+    });
+}
+
+/// See [`crate::dense_i8`].
+#[inline]
+pub fn dense_i8(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    out: impl FnMut(&[i32]),
+) {
+    dense_i8_with(dot_i8_panels, panels, groups, x, channels, out);
+}
+
+/// See [`crate::dense_i8_codes`].
+#[inline]
+pub fn dense_i8_codes(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    codes: Int8Codes,
+    y: &mut [i16],
+) {
+    dense_i8_codes_with(dot_i8_panels, panels, groups, x, channels, codes, y);
+}
+
+/// Channels of the portable int8 layer per chunk.
+const CHUNK_I8: usize = 32;
+
+/// The sums of chunk `k` of an int8 layer's channels (`bias` the chunk's biases) by `sums_of`
+/// ([`dot_i8_panels`]'s meaning), in `sums` (the chunk's rows, whole panels).
+#[inline(always)]
+fn chunk_i8<'s>(
+    sums_of: &impl Fn(&[GroupI8], usize, &[i16], &[i32], &mut [i32]),
+    (panels, groups, x): (&[GroupI8], usize, &[i16]),
+    k: usize,
+    bias: &[i32],
+    sums: &'s mut [i32; CHUNK_I8],
+) -> &'s mut [i32] {
+    let rows = bias.len().next_multiple_of(4).min(CHUNK_I8);
+    let panels = panels
+        .get(k * (CHUNK_I8 / 4) * groups..)
+        .unwrap_or_default();
+    let sums = sums.get_mut(..rows).unwrap_or_default();
+    sums_of(panels, groups, x, bias, sums);
+    sums
+}
+
+/// [`crate::dense_i8`] with `sums_of` for each chunk's sums ([`dot_i8_panels`]'s meaning), 32
+/// channels at a time.
+#[inline]
+pub(crate) fn dense_i8_with(
+    sums_of: impl Fn(&[GroupI8], usize, &[i16], &[i32], &mut [i32]),
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) {
+    let chunks = bias
+        .chunks(CHUNK_I8)
+        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)));
+    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+        let mut sums = [0i32; CHUNK_I8];
+        let sums = chunk_i8(&sums_of, (panels, groups, x), k, bias, &mut sums);
+        requantize_i8_in_place(sums, multiplier, shift);
+        out(sums.get(..bias.len()).unwrap_or_default());
+    }
+}
+
+/// [`crate::dense_i8_codes`] with `sums_of` for each chunk's sums, 32 channels at a time.
+#[inline]
+pub(crate) fn dense_i8_codes_with(
+    sums_of: impl Fn(&[GroupI8], usize, &[i16], &[i32], &mut [i32]),
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    codes: Int8Codes,
+    y: &mut [i16],
+) {
+    let n = bias.len().min(y.len());
+    let (Some(bias), Some(y)) = (bias.get(..n), y.get_mut(..n)) else {
+        return;
+    };
+    let chunks = bias
+        .chunks(CHUNK_I8)
+        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)))
+        .zip(y.chunks_mut(CHUNK_I8));
+    for (k, ((bias, (multiplier, shift)), y)) in chunks.enumerate() {
+        let mut sums = [0i32; CHUNK_I8];
+        let sums = chunk_i8(&sums_of, (panels, groups, x), k, bias, &mut sums);
+        requantize_i8_codes(sums, multiplier, shift, codes, y);
+    }
+}
+
+/// One channel of [`crate::requantize_i8_in_place`], as the arm.rs loop computes it.
+#[inline(always)]
+fn requantize_i8(v: i32, m: i32, shift: i32) -> i32 {
+    let product = i64::from(v) * i64::from(m);
+    if shift < 0 {
+        // k = e - 1; c = 2^k - [v < 0]; the 64-bit sum v m + 2^30 + 2^31 c, its high word >> k.
+        let k = !shift as u32;
+        let c = lsl(1, k).wrapping_add((v >> 31) as u32);
+        let start = (i64::from((c as i32) >> 1) << 32) | i64::from((c << 31) | 0x4000_0000);
+        asr((start.wrapping_add(product) >> 32) as i32, k)
+    } else {
+        // x = v << shift, saturated; (x m + 2^30) >> 31 in 32 bits.
+        let s = shift as u32;
+        let mut x = lsl(v as u32, s) as i32;
+        if asr(x, s) != v {
+            x = (v >> 31) ^ 0x7FFF_FFFF;
+        }
+        ((i64::from(x) * i64::from(m) + (1 << 30)) >> 31) as i32
+    }
+}
+
+/// See [`crate::requantize_i8_in_place`].
+#[inline]
+pub fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    for (v, (&m, &s)) in values.iter_mut().zip(multiplier.iter().zip(shift)) {
+        *v = requantize_i8(*v, m, s);
+    }
+}
+
+/// See [`crate::requantize_i8_codes`].
+#[inline]
+pub fn requantize_i8_codes(
+    sums: &[i32],
+    multiplier: &[i32],
+    shift: &[i32],
+    codes: Int8Codes,
+    y: &mut [i16],
+) {
+    let channels = sums.iter().zip(multiplier.iter().zip(shift));
+    for (y, (&v, (&m, &s))) in y.iter_mut().zip(channels) {
+        *y = codes.code(requantize_i8(v, m, s));
     }
 }
 

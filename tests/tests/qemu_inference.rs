@@ -24,6 +24,7 @@ fn the_inference_firmware_fits_and_computes_the_host_actions_bit_for_bit() {
         ([29, 400, 300, 6], NumberFormat::Int32 { weight_bits: 10 }),
         ([29, 64, 64, 6], NumberFormat::Int32 { weight_bits: 16 }),
         ([29, 64, 64, 6], NumberFormat::Int16),
+        ([29, 64, 64, 6], NumberFormat::Int8),
     ];
     for (sizes, format) in cases {
         let desc = random_actor(&sizes, InitStyle::Trained, 11);

@@ -15,7 +15,11 @@
 //! layers, whose `v` is the pre-activation in Q3.12 fed to [`tanh_q12_to_q15`]. Hidden layers
 //! output int8 (tanh: scale 2^-7, zero point 0); the last layer's result goes straight to f32.
 //! [`requantize`] is bit-exact with CMSIS-NN's `arm_nn_requantize` (double rounding: rounding
-//! doubling high multiply, then rounding divide by a power of two, ties away from zero).
+//! doubling high multiply, then rounding divide by a power of two, ties away from zero); the
+//! layer computes it with `rlfc_dsp`'s int8 kernels (the sums of a chunk of channels, then their
+//! requantization, with the zero point and the clamp for identity and ReLU), which give its
+//! bits for every channel inside the decoder's bounds (test
+//! `the_layers_requantization_is_requantize_inside_the_decoders_bounds`).
 //!
 //! Block layout: the 16-byte [`LayerQuant`], the weights in panels of four rows (four int8 per
 //! word, stored in the input order 0, 2, 1, 3 that `SXTB16` unpacks into pairs, [`Panels`]),
@@ -23,13 +27,13 @@
 //! padded to 8 bytes. The activations between layers are int8 values held as i16 (the DSP's
 //! multiply-adds take 16-bit pairs).
 
-use rlfc_dsp::{GroupI8, INT8_ORDER};
+use rlfc_dsp::{GroupI8, INT8_ORDER, Int8Codes};
 
 use super::error::{PolicyError, QuantFault, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
-    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, bias_of, channels,
-    positive_finite, push_padding, push_part, push_values, round_to_i32, typed, whole_blocks,
+    Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, Panels, channels, positive_finite,
+    push_padding, push_part, push_values, round_to_i32, typed,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
 
@@ -154,42 +158,44 @@ impl<'a> DenseInt8<'a> {
         }
     }
 
-    /// `y[o] = act(requantize(acc[o], multiplier[o], shift[o]))` for every output channel `o`
-    /// that `y` has, four channels per pass over `x`: the panels whose four rows are all
-    /// outputs, then the last panel's rows that are.
+    /// The channels of `y` (at most the layer's outputs) and the layer's per-channel
+    /// parameters for them, to `go`. (The kernels take an input that ends in a partial group
+    /// as it is: no copy to whole blocks.)
     #[inline(always)]
-    fn channels_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
-        let groups = Self::panels(self.desc).groups().max(1);
+    fn with_channels<T>(&self, y: &mut [T], go: impl FnOnce(&mut [T], (&[i32], [&[i32]; 2]))) {
         let n = y.len().min(self.desc.outputs as usize);
-        let Some(y) = y.get_mut(..n) else { return };
-        let (whole, rest) = y.as_chunks_mut::<PANEL_ROWS>();
-        let (bias, _) = self.bias.as_chunks::<PANEL_ROWS>();
-        let (multiplier, _) = self.multiplier.as_chunks::<PANEL_ROWS>();
-        let (shift, _) = self.shift.as_chunks::<PANEL_ROWS>();
-        let channels = bias.iter().zip(multiplier).zip(shift);
-        let mut buf = None;
-        let x = whole_blocks(x, &mut buf);
-        let mut panels = self.panels.chunks_exact(groups);
-        for ((y, ((b, m), s)), panel) in whole.iter_mut().zip(channels).zip(&mut panels) {
-            let mut acc = *b;
-            rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
-            for r in 0..PANEL_ROWS {
-                y[r] = act(requantize(acc[r], m[r], s[r]));
-            }
-        }
-        // The last panel's rows past the outputs are zero padding.
-        let (Some(panel), first) = (panels.next(), PANEL_ROWS * whole.len()) else {
+        let (Some(y), Some(bias)) = (y.get_mut(..n), self.bias.get(..n)) else {
             return;
         };
-        let mut acc: [i32; PANEL_ROWS] = core::array::from_fn(|r| bias_of(self.bias, first + r));
-        rlfc_dsp::dot_i8_i32(panel, x, &mut acc);
-        for (r, (y, acc)) in rest.iter_mut().zip(acc).enumerate() {
-            let (m, s) = (
-                bias_of(self.multiplier, first + r),
-                bias_of(self.shift, first + r),
-            );
-            *y = act(requantize(acc, m, s));
-        }
+        go(y, (bias, [self.multiplier, self.shift]));
+    }
+
+    /// `y[o] = act(requantize(acc[o], multiplier[o], shift[o]))` for every output channel `o`
+    /// that `y` has: the requantized values of a chunk of channels at a time
+    /// ([`rlfc_dsp::dense_i8`]), then their activation.
+    #[inline(always)]
+    fn values_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
+        let groups = Self::panels(self.desc).groups();
+        self.with_channels(y, |y, channels| {
+            let mut y = y.iter_mut();
+            rlfc_dsp::dense_i8(self.panels, groups, x, channels, |values| {
+                // `values` first: it ends the zip without taking an output from `y`.
+                for (&v, y) in values.iter().zip(&mut y) {
+                    *y = act(v);
+                }
+            });
+        });
+    }
+
+    /// `y[o] = codes.code(requantize(acc[o], multiplier[o], shift[o]))` for every output
+    /// channel `o` that `y` has, the codes written by the requantization
+    /// ([`rlfc_dsp::dense_i8_codes`]).
+    #[inline(always)]
+    fn codes_into(&self, x: &[i16], y: &mut [i16], codes: Int8Codes) {
+        let groups = Self::panels(self.desc).groups();
+        self.with_channels(y, |y, channels| {
+            rlfc_dsp::dense_i8_codes(self.panels, groups, x, channels, codes, y);
+        });
     }
 }
 
@@ -272,23 +278,17 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
     ///
     /// Identity: `clamp(v + z_out, -128, 127)`; ReLU: the lower bound is `max(z_out, -128)`;
     /// tanh: `tanh_q12_to_q15(v) / 2^8` rounded, i.e. int8 with scale 2^-7, zero point 0.
+    /// ([`Int8Codes`] gives the identity's and ReLU's codes, for a zero point in `[-128, 127]`
+    /// as the decoder requires.)
     fn forward(&self, x: &[i16], y: &mut [i16]) {
         let zero = self.quant.output_zero_point;
         match self.desc.activation {
-            Activation::Tanh => self.channels_into(x, y, |v| {
+            Activation::Tanh => self.values_into(x, y, |v| {
                 let t = i32::from(tanh_q12_to_q15(v));
                 divide_by_power_of_two(t, 8).clamp(-128, 127) as i16
             }),
-            Activation::Relu => {
-                let low = zero.clamp(-128, 127);
-                // `max(clamp(v, -128, 127), low) = clamp(v, low, 127)` for `low` in [-128, 127].
-                self.channels_into(x, y, |v| {
-                    v.saturating_add(zero).clamp(-128, 127).max(low) as i16
-                })
-            }
-            Activation::Identity => {
-                self.channels_into(x, y, |v| v.saturating_add(zero).clamp(-128, 127) as i16)
-            }
+            Activation::Relu => self.codes_into(x, y, Int8Codes { zero, relu: true }),
+            Activation::Identity => self.codes_into(x, y, Int8Codes { zero, relu: false }),
         }
     }
 
@@ -300,7 +300,7 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
         // One copy of the channel loop for every activation: the last layer has few channels.
         let scale = self.quant.output_scale;
         let activation = self.desc.activation;
-        self.channels_into(x, y, |v| match activation {
+        self.values_into(x, y, |v| match activation {
             Activation::Tanh => f32::from(tanh_q12_to_q15(v)) * TANH_OUTPUT_SCALE,
             Activation::Identity => v.clamp(-32768, 32767) as f32 * scale,
             Activation::Relu => v.clamp(0, 32767) as f32 * scale,
@@ -414,6 +414,74 @@ mod tests {
             let m = (1 << 30) + (state >> 2) as i32 % (1 << 30);
             let s = -((state >> 27) as i32);
             assert_eq!(requantize(val, m, s), reference(val, m, s), "{val} {m} {s}");
+        }
+    }
+
+    /// xorshift64 from `state`.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        }
+    }
+
+    #[test]
+    fn the_layers_requantization_is_requantize_inside_the_decoders_bounds() {
+        let mut next = xorshift(0x3C6E_F372_FE94_F82B);
+        let edges = [
+            i32::MIN,
+            i32::MIN + 1,
+            -(1 << 30),
+            -1,
+            0,
+            1,
+            1 << 30,
+            i32::MAX,
+        ];
+        let multipliers = [0, 1, 1 << 30, i32::MAX - 1, i32::MAX];
+        for shift in -31..=30 {
+            let mut values = [0i32; 64];
+            let mut m = [0i32; 64];
+            for round in 0..400 {
+                for (k, (v, m)) in values.iter_mut().zip(&mut m).enumerate() {
+                    let r = next();
+                    // Sums of every magnitude and the edges; multipliers over [0, 2^31).
+                    *v = match (round + k) % 40 {
+                        j @ 0..8 => edges[j],
+                        j => (r as i32) >> (j - 8),
+                    };
+                    *m = match k % 8 {
+                        j @ 0..5 => multipliers[j],
+                        _ => (r >> 33) as i32 & i32::MAX,
+                    };
+                }
+                let want: std::vec::Vec<i32> = values
+                    .iter()
+                    .zip(&m)
+                    .map(|(&v, &m)| requantize(v, m, shift))
+                    .collect();
+                rlfc_dsp::requantize_i8_in_place(&mut values, &m, &[shift; 64]);
+                assert_eq!(&values[..], &want[..], "shift {shift}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_layers_codes_are_the_identity_and_relu_activations() {
+        let values = (-300..300).chain([i32::MIN, i32::MIN + 1, i32::MAX - 1, i32::MAX]);
+        for zero in -128..=127 {
+            let low = zero.clamp(-128, 127);
+            for v in values.clone() {
+                let relu = Int8Codes { zero, relu: true }.code(v);
+                let identity = Int8Codes { zero, relu: false }.code(v);
+                assert_eq!(
+                    relu,
+                    v.saturating_add(zero).clamp(-128, 127).max(low) as i16
+                );
+                assert_eq!(identity, v.saturating_add(zero).clamp(-128, 127) as i16);
+            }
         }
     }
 

@@ -3,14 +3,16 @@
 //! inputs and accumulators of every length from 0 to 67 inputs, both halves and both alignments
 //! of the input; the int16 layer loop over 0 to 3 whole panels; the int16 dense layer on 0 to 12
 //! channels and on 101 to 160 (wider than the asm's chunk of 128); the i64 requantization on
-//! operands in and out of the decoder's bounds. Prints `dsp ok CASES` and exits successfully, or
+//! operands in and out of the decoder's bounds; the int8 requantization (values and codes) on
+//! operands in and out of the decoder's bounds, the int8 dense layer (values and codes) on 0 to
+//! 12 channels and on 101 to 160. Prints `dsp ok CASES` and exits successfully, or
 //! prints how many cases of each kernel differ and exits with a failure
 //! (`rlfc_firmware_sim::run_dsp_check` runs it).
 #![no_std]
 #![no_main]
 
 use cortex_m_semihosting::{debug, hprintln};
-use rlfc_dsp::{GroupF32, GroupI8, GroupI16, portable};
+use rlfc_dsp::{GroupF32, GroupI8, GroupI16, Int8Codes, portable};
 // The board crate: its panic handler.
 use rlfc_qemu as _;
 
@@ -36,6 +38,33 @@ impl Rng {
     }
     fn below(&mut self, n: u32) -> usize {
         (self.next() % n) as usize
+    }
+    /// An i32 of 0 to 32 significant bits, either sign.
+    fn int(&mut self) -> i32 {
+        (self.next() as i32) >> self.below(32)
+    }
+    /// An int8 layer's multiplier and shift: mostly inside the decoder's bounds (`m >= 0`,
+    /// shift in `[-31, 30]`), else anything.
+    fn int8_channel(&mut self) -> (i32, i32) {
+        match self.below(8) {
+            0 => (self.int(), self.next() as i32),
+            1 => (self.int(), self.below(80) as i32 - 40),
+            _ => (
+                (self.next() >> 1) as i32 >> self.below(8),
+                self.below(62) as i32 - 31,
+            ),
+        }
+    }
+    /// What an int8 layer's codes do: a zero point mostly in `[-128, 127]`, ReLU or not.
+    fn codes(&mut self) -> Int8Codes {
+        let zero = match self.below(8) {
+            0 => self.int(),
+            _ => self.below(256) as i32 - 128,
+        };
+        Int8Codes {
+            zero,
+            relu: self.below(2) == 1,
+        }
     }
     /// A finite f32 of any magnitude from about 2^-20 to 2^20, either sign.
     fn float(&mut self) -> f32 {
@@ -65,13 +94,15 @@ fn main() -> ! {
     let mut f32_x = Aligned([0.0f32; MAX_INPUTS + 1]);
     // Three panels of the longest input, or the wide case's 40 panels of one group.
     let mut i16_panel = Aligned([[[0i16; 2]; 4]; 3 * MAX_INPUTS.div_ceil(2)]);
-    let mut i8_panel = Aligned([[[0i8; 4]; 4]; MAX_INPUTS.div_ceil(4)]);
+    // Three panels of the longest input, or the wide case's 40 panels of one group.
+    let mut i8_panel = Aligned([[[0i8; 4]; 4]; 3 * MAX_INPUTS.div_ceil(4)]);
     // One more input than the longest case, so that the input may also start at an odd index
     // (2-byte aligned: the asm must leave it to the portable code).
     let mut x = Aligned([0i16; MAX_INPUTS + 2]);
     // Cases that differ: f32, i16, i8 with i64 sums, i8 with i32 sums, the i64 requantization,
-    // the int16 layer loop, the int16 dense layer.
-    let mut differ = [0u32; 7];
+    // the int16 layer loop, the int16 dense layer, the int8 requantization to values and to
+    // codes, the int8 dense layer to values and to codes.
+    let mut differ = [0u32; 11];
     for _ in 0..CASES {
         let inputs = rng.below(MAX_INPUTS as u32 + 1);
         let offset = rng.below(2);
@@ -90,7 +121,8 @@ fn main() -> ! {
         for v in x.0.iter_mut() {
             *v = rng.next() as i16;
         }
-        let x = &x.0[offset..offset + inputs];
+        let x_all = &x.0;
+        let x = &x_all[offset..offset + inputs];
 
         let panel: &[GroupF32] = &f32_panel.0[..inputs];
         let start = [rng.float(), rng.float(), rng.float(), rng.float()];
@@ -107,7 +139,8 @@ fn main() -> ! {
         portable::dot_i16(panel, x, half, &mut b);
         differ[1] += u32::from(a != b);
 
-        let panel: &[GroupI8] = &i8_panel.0[..inputs.div_ceil(4)];
+        let i8_panels = &i8_panel.0;
+        let panel: &[GroupI8] = &i8_panels[..inputs.div_ceil(4)];
         let (mut a, mut b) = (start, start);
         rlfc_dsp::dot_i8_i64(panel, x, half, &mut a);
         portable::dot_i8_i64(panel, x, half, &mut b);
@@ -189,15 +222,99 @@ fn main() -> ! {
         rlfc_dsp::dense_i16(panels, 1, x, channels, collect(&mut a));
         portable::dense_i16(panels, 1, x, channels, collect(&mut b));
         differ[6] += u32::from(a != b);
+
+        // The int8 requantization over every kind of operand: sums of 0 to 32 bits, multipliers
+        // and shifts in and out of the decoder's bounds, zero points in and out of int8.
+        let n = rng.below(17);
+        let (mut sums, mut multiplier, mut shift) = ([0i32; 16], [0i32; 16], [0i32; 16]);
+        for k in 0..n.min(16) {
+            sums[k] = rng.int();
+            (multiplier[k], shift[k]) = rng.int8_channel();
+        }
+        let (mut a, mut b) = (sums, sums);
+        let (mp, sh) = (&multiplier[..n.min(16)], &shift[..rng.below(17)]);
+        rlfc_dsp::requantize_i8_in_place(&mut a[..n.min(16)], mp, sh);
+        portable::requantize_i8_in_place(&mut b[..n.min(16)], mp, sh);
+        differ[7] += u32::from(a != b);
+        let codes = rng.codes();
+        let (mut a, mut b) = ([0i16; 16], [0i16; 16]);
+        let y = rng.below(17);
+        rlfc_dsp::requantize_i8_codes(&sums, mp, sh, codes, &mut a[..y]);
+        portable::requantize_i8_codes(&sums, mp, sh, codes, &mut b[..y]);
+        differ[8] += u32::from(a != b);
+
+        // The int8 dense layer: 1 to 17 groups, an input of whole groups (aligned or not) most
+        // of the time, else one that ends in a partial group; 0 to 12 channels.
+        let groups = rng.below(17) + 1;
+        let offset = usize::from(rng.below(4) == 0);
+        let short = if rng.below(4) == 0 {
+            rng.below(3) + 1
+        } else {
+            0
+        };
+        let x_i8 = &x_all[offset..offset + 4 * groups - short];
+        let rows = rng.below(13);
+        let panels: &[GroupI8] = &i8_panels[..rows.div_ceil(4) * groups];
+        let mut bias = [0i32; 12];
+        let (mut multiplier, mut shift) = ([0i32; 12], [0i32; 12]);
+        for k in 0..12 {
+            bias[k] = rng.int();
+            (multiplier[k], shift[k]) = rng.int8_channel();
+        }
+        let channels = (&bias[..rows], [&multiplier[..], &shift[..]]);
+        let (mut a, mut b) = ([0i32; 12], [0i32; 12]);
+        rlfc_dsp::dense_i8(panels, groups, x_i8, channels, collect(&mut a));
+        portable::dense_i8(panels, groups, x_i8, channels, collect(&mut b));
+        differ[9] += u32::from(a != b);
+        let codes = rng.codes();
+        let (mut a, mut b) = ([0i16; 12], [0i16; 12]);
+        let y = rng.below(13);
+        rlfc_dsp::dense_i8_codes(panels, groups, x_i8, channels, codes, &mut a[..y]);
+        portable::dense_i8_codes(panels, groups, x_i8, channels, codes, &mut b[..y]);
+        differ[10] += u32::from(a != b);
+
+        // An int8 layer wider than the asm's chunk of 128 channels (4 inputs, one group to a
+        // panel).
+        let rows = WIDE - rng.below(60);
+        let panels: &[GroupI8] = &i8_panels[..rows.div_ceil(4)];
+        let wide_x = Aligned([0i16; 4].map(|_| rng.next() as i16));
+        let bias: [i32; WIDE] = core::array::from_fn(|_| rng.int());
+        let (mut multiplier, mut shift) = ([0i32; WIDE], [0i32; WIDE]);
+        for (m, s) in multiplier.iter_mut().zip(&mut shift) {
+            (*m, *s) = rng.int8_channel();
+        }
+        let channels = (&bias[..rows], [&multiplier[..rows], &shift[..rows]]);
+        let (mut a, mut b) = ([0i32; WIDE], [0i32; WIDE]);
+        rlfc_dsp::dense_i8(panels, 1, &wide_x.0, channels, collect(&mut a));
+        portable::dense_i8(panels, 1, &wide_x.0, channels, collect(&mut b));
+        differ[9] += u32::from(a != b);
+        let codes = rng.codes();
+        let (mut a, mut b) = ([0i16; WIDE], [0i16; WIDE]);
+        rlfc_dsp::dense_i8_codes(panels, 1, &wide_x.0, channels, codes, &mut a);
+        portable::dense_i8_codes(panels, 1, &wide_x.0, channels, codes, &mut b);
+        differ[10] += u32::from(a != b);
     }
-    if differ == [0; 7] {
+    if differ == [0; 11] {
         hprintln!("dsp ok {}", CASES);
         debug::exit(debug::EXIT_SUCCESS);
     } else {
-        let [f, i16, i8_64, i8_32, requantize, layer, dense] = differ;
+        let [
+            f,
+            i16,
+            i8_64,
+            i8_32,
+            requantize,
+            layer,
+            dense,
+            rq8,
+            rq8_codes,
+            dense8,
+            codes8,
+        ] = differ;
         hprintln!(
             "dsp differs: of {} cases per kernel, f32 {}, i16 {}, i8 i64 {}, i8 i32 {}, \
-             requantize {}, i16 layer {}, i16 dense {}",
+             requantize {}, i16 layer {}, i16 dense {}, i8 requantize {}, i8 requantize codes {}, \
+             i8 dense {}, i8 dense codes {}",
             CASES,
             f,
             i16,
@@ -205,7 +322,11 @@ fn main() -> ! {
             i8_32,
             requantize,
             layer,
-            dense
+            dense,
+            rq8,
+            rq8_codes,
+            dense8,
+            codes8
         );
         debug::exit(debug::EXIT_FAILURE);
     }
