@@ -655,46 +655,73 @@ pub(crate) fn dense_i16(
     true
 }
 
-/// int8, whole panels of a layer in one asm loop: for each panel its four sums started from
-/// their biases (`LDM` to r0-r3), the unrolled blocks of [`dot_i8_i32_blocks`] over the input's
-/// groups but the last, the last group from a copy of its inputs on the stack (zeros past the
-/// input's end), the sums stored (`STM`). The pass's constants live in 32 bytes of stack: `[sp]`
-/// the input, `[sp, #4]` the groups but one, `[sp, #8]` the next panel's sums, `[sp, #12]` the
-/// end of the sums, `[sp, #16]` the distance from the sums to the biases, `[sp, #24]` the last
-/// group's four inputs (`last`, two halfwords a word). The weight pointer runs on from one
-/// panel to the next (a panel's four rows are one pass).
+/// int8, the panels of a chunk of channels in one asm loop: for each panel its four sums
+/// started from their biases (`LDM` to r0-r3), the unrolled blocks of [`dot_i8_i32_blocks`]
+/// over the input's groups but the last (eight to a loop pass, the first pass entered part way,
+/// as Duff's device does, so that a panel takes no branches to count its odd blocks), the last
+/// group from a copy of its inputs on the stack (zeros past the input's end), the sums stored
+/// (`STM`). After `whole` panels with their biases at `bias`, one more panel with its biases
+/// at `partial` if that is not null (a last panel with fewer than four channels, its biases
+/// padded by the caller). The pass's constants live in 40 bytes of stack: `[sp]` the input,
+/// `[sp, #4]` the loop passes, `[sp, #8]` the next panel's sums, `[sp, #12]` the end of the
+/// sums, `[sp, #16]` the distance from the sums to the biases, `[sp, #20]` `partial` until it
+/// is taken, `[sp, #24]` the last group's four inputs (`last`, two halfwords a word), `[sp,
+/// #32]` the address the blocks start at. The weight pointer runs on from one panel to the
+/// next (a panel's four rows are one pass). 15 instructions per panel outside the blocks and
+/// the loop's branch (2 per eight blocks).
 ///
 /// # Safety
 ///
 /// `x` word aligned with `4 * (groups - 1)` readable inputs, `groups >= 1`; `panels` word
-/// aligned with `count * groups` readable groups; `bias` and `sums` with `4 * count` readable
-/// and writable sums (word aligned, as i32 is), `count >= 1`.
+/// aligned with `(whole + p) * groups` readable groups, `p` 1 if `partial` is not null, else 0;
+/// `bias` with `4 * whole` and `partial` (if not null) with 4 readable biases, word aligned;
+/// `sums` with `4 * (whole + p)` writable sums, word aligned.
 #[inline(always)]
 unsafe fn panels_i8(
     panels: *const GroupI8,
     (groups, x, last): (usize, *const i16, [u32; 2]),
-    bias: *const i32,
+    (bias, partial): (*const i32, *const i32),
     sums: *mut i32,
-    count: usize,
+    whole: usize,
 ) {
-    let end = sums.wrapping_add(4 * count);
+    let end = sums.wrapping_add(4 * whole);
     let distance = (bias as usize).wrapping_sub(sums as usize);
-    // SAFETY: per panel: 16 bytes of `bias` read and of `sums` written at the panel's sums
-    // (`sums + 16p` and the distance), then `groups - 1` blocks that read 8 bytes of `x` and
-    // one 16-byte group each, and one block that reads the 8 bytes of `last` on the stack and
-    // the panel's last group, all within `x` (`4 * (groups - 1)` inputs) and the panel;
-    // `count` panels, up to `end`: what the caller guarantees, word aligned, as LDRD, LDM and
-    // STM require. The 32 bytes of stack are released before the end; no other memory is
-    // written, only the declared registers and the flags.
+    // `groups - 1` blocks in passes of eight, the first entered at block `skip` in 1..=8 (8:
+    // at the loop's branch, so that no block at all runs for a one-group input).
+    let blocks = groups - 1;
+    let skip = (blocks.wrapping_neg().wrapping_sub(1) & 7) + 1;
+    let passes = (blocks + skip) / 8;
+    // SAFETY: per panel: 16 bytes of biases read (`bias + 16p`, then `partial`) and of `sums`
+    // written at the panel's sums, then `groups - 1` blocks that read 8 bytes of `x` and one
+    // 16-byte group each, and one block that reads the 8 bytes of `last` on the stack and the
+    // panel's last group, all within `x` (`4 * (groups - 1)` inputs) and the panel; `whole`
+    // panels and the partial one: what the caller guarantees, word aligned, as LDRD, LDM and
+    // STM require. The computed branch lands on a block of the loop or past it (the blocks'
+    // addresses from their labels, so each block's size is measured, not assumed). The 40 bytes
+    // of stack are released before the end; no other memory is written, only the declared
+    // registers and the flags.
     unsafe {
         asm!(
-            "sub sp, sp, #32",
+            "sub sp, sp, #40",
             "str {x}, [sp]",
-            "str {n}, [sp, #4]",
             "str {a}, [sp, #8]",
             "str {b}, [sp, #12]",
             "str {t}, [sp, #16]",
+            "str r0, [sp, #20]",
             "strd {x01}, {x23}, [sp, #24]",
+            // The blocks run eight to a pass, the first pass entered at block `skip` (its
+            // address from the first block's size; 8 is the loop's branch).
+            "str {n}, [sp, #4]",
+            "adr {a}, 4f",
+            "adr {b}, 5f",
+            "sub {b}, {b}, {a}",
+            "mla {a}, r1, {b}, {a}",
+            "orr {a}, {a}, #1",
+            "str {a}, [sp, #32]",
+            "ldr {a}, [sp, #8]",
+            "ldr {b}, [sp, #12]",
+            "cmp {a}, {b}",
+            "beq 8f",
             "1:",
             "ldr {a}, [sp, #8]",
             "ldr {b}, [sp, #16]",
@@ -702,7 +729,21 @@ unsafe fn panels_i8(
             "ldm {b}, {{r0-r3}}",
             "ldr {x}, [sp]",
             "ldr {n}, [sp, #4]",
-            unrolled!(i8_i32_block!("r0", "r1", "r2", "r3")),
+            "ldr {t}, [sp, #32]",
+            "bx {t}",
+            "4:",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "5:",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "subs {n}, {n}, #1",
+            "bne 4b",
+            "6:",
             "add {x}, sp, #24",
             i8_i32_block!("r0", "r1", "r2", "r3"),
             "ldr {a}, [sp, #8]",
@@ -711,17 +752,30 @@ unsafe fn panels_i8(
             "ldr {b}, [sp, #12]",
             "cmp {a}, {b}",
             "bne 1b",
-            "add sp, sp, #32",
+            // The partial panel, once: its biases' distance, the end one panel on.
+            "8:",
+            "ldr {t}, [sp, #20]",
+            "cmp {t}, #0",
+            "beq 9f",
+            "sub {t}, {t}, {a}",
+            "str {t}, [sp, #16]",
+            "add {b}, {a}, #16",
+            "str {b}, [sp, #12]",
+            "mov {t}, #0",
+            "str {t}, [sp, #20]",
+            "b 1b",
+            "9:",
+            "add sp, sp, #40",
             x = inout(reg) x => _,
             w = inout(reg) panels => _,
-            n = inout(reg) groups - 1 => _,
+            n = inout(reg) passes => _,
             a = inout(reg) sums => _,
             b = inout(reg) end => _,
             t = inout(reg) distance => _,
             x01 = inout(reg) last[0] => _,
             x23 = inout(reg) last[1] => _,
-            out("r0") _,
-            out("r1") _,
+            inout("r0") partial => _,
+            inout("r1") skip => _,
             out("r2") _,
             out("r3") _,
         );
@@ -809,25 +863,28 @@ macro_rules! requantize_i8 {
     };
 }
 
-/// [`crate::requantize_i8_in_place`] for every channel: [`requantize_i8!`] with the value
+/// [`crate::requantize_i8_in_place`] over `n >= 1` channels: [`requantize_i8!`] with the value
 /// stored over its sum (13 instructions per channel with the loop, for a negative shift).
-#[inline]
-pub(crate) fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
-    let n = values.len().min(multiplier.len()).min(shift.len());
-    if n == 0 {
-        return;
-    }
-    let base = values.as_mut_ptr();
+///
+/// # Safety
+///
+/// `values`, `multiplier` and `shift` with `n >= 1` readable elements, `values` writable.
+#[inline(always)]
+unsafe fn requantize_i8_values(
+    values: *mut i32,
+    (multiplier, shift): (*const i32, *const i32),
+    n: usize,
+) {
     // SAFETY: the loop reads value, multiplier and shift `i` and writes value `i` (the 4 bytes
-    // before the advanced pointer), for `i < n`: within the three slices. Writes only the
+    // before the advanced pointer), for `i < n`: what the caller guarantees. Writes only the
     // declared registers and the flags.
     unsafe {
         asm!(
             requantize_i8!("str {hi}, [{src}, #-4]\n"),
-            src = inout(reg) base => _,
-            mp = inout(reg) multiplier.as_ptr() => _,
-            sh = inout(reg) shift.as_ptr() => _,
-            end = in(reg) base.wrapping_add(n),
+            src = inout(reg) values => _,
+            mp = inout(reg) multiplier => _,
+            sh = inout(reg) shift => _,
+            end = in(reg) values.wrapping_add(n),
             one = in(reg) 1u32,
             v = out(reg) _,
             m = out(reg) _,
@@ -839,30 +896,26 @@ pub(crate) fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shi
     }
 }
 
-/// [`crate::requantize_i8_codes`] for every channel: [`requantize_i8!`], then `USAT` to 0 and
-/// up for ReLU, `QADD` of the zero point, `SSAT` to int8 and `STRH` of the code (16 instructions
-/// per channel with the loop for a negative shift, 17 with ReLU).
-#[inline]
-pub(crate) fn requantize_i8_codes(
-    sums: &[i32],
-    multiplier: &[i32],
-    shift: &[i32],
+/// [`crate::requantize_i8_codes`] over `n >= 1` channels: [`requantize_i8!`], then `USAT` to 0
+/// and up for ReLU, `QADD` of the zero point, `SSAT` to int8 and `STRH` of the code (16
+/// instructions per channel with the loop for a negative shift, 17 with ReLU).
+///
+/// # Safety
+///
+/// `sums`, `multiplier` and `shift` with `n >= 1` readable elements, `y` with `n` writable.
+#[inline(always)]
+unsafe fn requantize_i8_to_codes(
+    sums: *const i32,
+    (multiplier, shift): (*const i32, *const i32),
     codes: crate::Int8Codes,
-    y: &mut [i16],
+    y: *mut i16,
+    n: usize,
 ) {
-    let n = sums
-        .len()
-        .min(multiplier.len())
-        .min(shift.len())
-        .min(y.len());
-    if n == 0 {
-        return;
-    }
-    let end = sums.as_ptr().wrapping_add(n);
+    let end = sums.wrapping_add(n);
     macro_rules! codes {
         ($relu:expr) => {
             // SAFETY: the loop reads sum, multiplier and shift `i` and writes code `i` of `y`
-            // (2 bytes), for `i < n`: within the four slices. Writes only the declared
+            // (2 bytes), for `i < n`: what the caller guarantees. Writes only the declared
             // registers and the flags.
             unsafe {
                 asm!(
@@ -872,10 +925,10 @@ pub(crate) fn requantize_i8_codes(
                         "ssat {hi}, #8, {hi}\n",
                         "strh {hi}, [{dst}], #2\n",
                     )),
-                    src = inout(reg) sums.as_ptr() => _,
-                    mp = inout(reg) multiplier.as_ptr() => _,
-                    sh = inout(reg) shift.as_ptr() => _,
-                    dst = inout(reg) y.as_mut_ptr() => _,
+                    src = inout(reg) sums => _,
+                    mp = inout(reg) multiplier => _,
+                    sh = inout(reg) shift => _,
+                    dst = inout(reg) y => _,
                     end = in(reg) end,
                     zp = in(reg) codes.zero,
                     one = in(reg) 1u32,
@@ -896,139 +949,194 @@ pub(crate) fn requantize_i8_codes(
     }
 }
 
+/// [`crate::requantize_i8_in_place`] on the Cortex-M4F ([`requantize_i8_values`]).
+#[inline]
+pub(crate) fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    let n = values.len().min(multiplier.len()).min(shift.len());
+    if n > 0 {
+        // SAFETY: `n` elements of each slice, `values` mutable.
+        unsafe {
+            requantize_i8_values(
+                values.as_mut_ptr(),
+                (multiplier.as_ptr(), shift.as_ptr()),
+                n,
+            )
+        };
+    }
+}
+
+/// [`crate::requantize_i8_codes`] on the Cortex-M4F ([`requantize_i8_to_codes`]).
+#[inline]
+pub(crate) fn requantize_i8_codes(
+    sums: &[i32],
+    multiplier: &[i32],
+    shift: &[i32],
+    codes: crate::Int8Codes,
+    y: &mut [i16],
+) {
+    let n = sums
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    if n > 0 {
+        let channels = (multiplier.as_ptr(), shift.as_ptr());
+        // SAFETY: `n` elements of each slice, `y` mutable.
+        unsafe { requantize_i8_to_codes(sums.as_ptr(), channels, codes, y.as_mut_ptr(), n) };
+    }
+}
+
 /// Rows of [`crate::dense_i8`]'s buffer: the sums of this many output channels at a time (512
 /// B of stack, not zeroed).
 const CHUNK_I8: usize = 128;
 
-/// Whether [`panels_i8`] takes a layer of `outputs` channels: word aligned, every panel there,
-/// the input past the groups but the last (the last group's inputs may end early).
-#[inline(always)]
-fn fits_i8(panels: &[GroupI8], groups: usize, x: &[i16], outputs: usize) -> bool {
-    groups > 0
-        && x.len() > 4 * (groups - 1)
-        && panels.len() >= outputs.div_ceil(4) * groups
-        && word_aligned(x.as_ptr())
-        && word_aligned(panels.as_ptr())
+/// A layer's operands for [`panels_i8`]: the panels, the input ([`input_i8`]), the biases,
+/// multipliers and shifts of the `n` channels it computes.
+#[derive(Clone, Copy)]
+struct LayerI8 {
+    panels: *const GroupI8,
+    input: (usize, *const i16, [u32; 2]),
+    bias: *const i32,
+    channels: (*const i32, *const i32),
+    n: usize,
+}
+
+impl LayerI8 {
+    /// The layer if [`panels_i8`] takes it: word aligned, every panel of the channels there,
+    /// the input past the groups but the last (the last group's inputs may end early); its
+    /// channels `min(bias.len(), multiplier.len(), shift.len(), most)`.
+    #[inline(always)]
+    fn new(
+        panels: &[GroupI8],
+        groups: usize,
+        x: &[i16],
+        (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+        most: usize,
+    ) -> Option<Self> {
+        let n = bias.len().min(multiplier.len()).min(shift.len()).min(most);
+        let fits = groups > 0
+            && x.len() > 4 * (groups - 1)
+            && panels.len() >= n.div_ceil(4) * groups
+            && word_aligned(x.as_ptr())
+            && word_aligned(panels.as_ptr());
+        fits.then(|| Self {
+            panels: panels.as_ptr(),
+            input: input_i8(groups, x),
+            bias: bias.as_ptr(),
+            channels: (multiplier.as_ptr(), shift.as_ptr()),
+            n,
+        })
+    }
+
+    /// The sums of channels `first .. first + rows` (`rows <= CHUNK_I8`, `first` a multiple
+    /// of 4 and `first + rows <= n`) in `buf` by [`panels_i8`], the last panel's missing rows
+    /// (zero biases) too.
+    #[inline(always)]
+    fn sums(&self, first: usize, rows: usize, buf: &mut [core::mem::MaybeUninit<i32>; CHUNK_I8]) {
+        let whole = rows / 4;
+        let bias = self.bias.wrapping_add(first);
+        let mut padded = [0i32; 4];
+        let partial = if rows % 4 == 0 {
+            core::ptr::null()
+        } else {
+            for (r, p) in padded.iter_mut().enumerate().take(rows % 4) {
+                // SAFETY: bias `first + 4 * whole + r < first + rows <= n` is readable.
+                *p = unsafe { *bias.wrapping_add(4 * whole + r) };
+            }
+            padded.as_ptr()
+        };
+        let panels = self.panels.wrapping_add(first / 4 * self.input.0);
+        // SAFETY: `new` checked the input, and that the panels of all `n` channels are there;
+        // `4 * whole` biases from `first` are readable, `padded` has 4; `buf` has `CHUNK_I8 >=
+        // rows.next_multiple_of(4)` sums (`CHUNK_I8` a multiple of 4).
+        unsafe {
+            panels_i8(
+                panels,
+                self.input,
+                (bias, partial),
+                buf.as_mut_ptr().cast(),
+                whole,
+            )
+        };
+    }
 }
 
 /// The input as [`panels_i8`] takes it: `groups`, the input, and the last group's four inputs
 /// (0 past the end of `x`) as two words of two halfwords.
 #[inline(always)]
 fn input_i8(groups: usize, x: &[i16]) -> (usize, *const i16, [u32; 2]) {
-    let last = x.get(4 * (groups - 1)..).unwrap_or_default();
-    let code = |j: usize| last.get(j).map_or(0, |&v| u32::from(v as u16));
-    (
-        groups,
-        x.as_ptr(),
-        [code(0) | code(1) << 16, code(2) | code(3) << 16],
-    )
-}
-
-/// Chunk `k`'s sums ([`crate::dot_i8_panels`]) in `buf` by [`panels_i8`]: its whole panels,
-/// then the partial one with its biases padded by zeros; the rows written (whole panels).
-/// `panels` and `input` ([`input_i8`]) of a layer that [`fits_i8`], with chunk `k`.
-#[inline(always)]
-fn chunk_i8<'b>(
-    panels: &[GroupI8],
-    input: (usize, *const i16, [u32; 2]),
-    k: usize,
-    bias: &[i32],
-    buf: &'b mut [core::mem::MaybeUninit<i32>; CHUNK_I8],
-) -> &'b mut [i32] {
-    let bias = bias.get(..CHUNK_I8).unwrap_or(bias);
-    let rows = bias.len().next_multiple_of(4);
-    let groups = input.0;
-    let first = k * (CHUNK_I8 / 4) * groups;
-    let sums = buf.as_mut_ptr().cast::<i32>();
-    let whole = bias.len() / 4;
-    if whole > 0 {
-        // SAFETY: panels `first / groups ..` hold `whole` panels (`fits_i8`: `panels` covers
-        // every panel of the layer); `4 * whole <= CHUNK_I8` rows of `bias` and `buf`.
-        unsafe {
-            panels_i8(
-                panels.as_ptr().wrapping_add(first),
-                input,
-                bias.as_ptr(),
-                sums,
-                whole,
-            )
-        };
-    }
-    if let Some(rest) = bias.get(4 * whole..).filter(|r| !r.is_empty()) {
-        let mut padded = [0i32; 4];
-        for (p, &b) in padded.iter_mut().zip(rest) {
-            *p = b;
+    let at = 4 * (groups - 1);
+    let words = match x.get(at..at + 4) {
+        Some(&[a, b, c, d]) => [(a, b), (c, d)],
+        _ => {
+            let code = |j: usize| x.get(at + j).copied().unwrap_or(0);
+            [(code(0), code(1)), (code(2), code(3))]
         }
-        // SAFETY: the chunk's last panel is within `panels`; rows `4 * whole .. rows <=
-        // CHUNK_I8` of `buf`.
-        unsafe {
-            panels_i8(
-                panels.as_ptr().wrapping_add(first + whole * groups),
-                input,
-                padded.as_ptr(),
-                sums.wrapping_add(4 * whole),
-                1,
-            )
-        };
-    }
-    // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial one).
-    unsafe { core::slice::from_raw_parts_mut(sums, rows) }
+    };
+    let word = |(low, high): (i16, i16)| u32::from(low as u16) | u32::from(high as u16) << 16;
+    (groups, x.as_ptr(), words.map(word))
 }
 
-/// [`crate::dense_i8`] on the Cortex-M4F: each chunk's sums ([`chunk_i8`]) in a buffer of
-/// [`CHUNK_I8`] rows left uninitialized, requantized in place ([`requantize_i8_in_place`]);
+/// [`crate::dense_i8`] on the Cortex-M4F: each chunk's sums ([`LayerI8::sums`]) in a buffer of
+/// [`CHUNK_I8`] rows left uninitialized, requantized in place ([`requantize_i8_values`]);
 /// `false` (nothing done) if the operands do not suit the asm.
 #[inline(always)]
 pub(crate) fn dense_i8(
     panels: &[GroupI8],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    channels: (&[i32], [&[i32]; 2]),
     mut out: impl FnMut(&[i32]),
 ) -> bool {
-    if !fits_i8(panels, groups, x, bias.len()) {
+    let Some(layer) = LayerI8::new(panels, groups, x, channels, usize::MAX) else {
         return false;
-    }
-    let input = input_i8(groups, x);
+    };
     let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
-    let chunks = bias
-        .chunks(CHUNK_I8)
-        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)));
-    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
-        let sums = chunk_i8(panels, input, k, bias, &mut buf);
-        requantize_i8_in_place(sums, multiplier, shift);
-        out(sums.get(..bias.len()).unwrap_or_default());
+    let mut first = 0;
+    while first < layer.n {
+        let rows = (layer.n - first).min(CHUNK_I8);
+        layer.sums(first, rows, &mut buf);
+        let (multiplier, shift) = layer.channels;
+        let channels = (multiplier.wrapping_add(first), shift.wrapping_add(first));
+        let values = buf.as_mut_ptr().cast::<i32>();
+        // SAFETY: `sums` wrote rows `0 .. rows` of `buf`; channels `first .. first + rows` of
+        // the multipliers and shifts are within `n`.
+        let values = unsafe {
+            requantize_i8_values(values, channels, rows);
+            core::slice::from_raw_parts(values, rows)
+        };
+        out(values);
+        first += rows;
     }
     true
 }
 
-/// [`crate::dense_i8_codes`] on the Cortex-M4F: each chunk's sums ([`chunk_i8`]) to codes
-/// ([`requantize_i8_codes`]); `false` (nothing done) if the operands do not suit the asm.
+/// [`crate::dense_i8_codes`] on the Cortex-M4F: each chunk's sums ([`LayerI8::sums`]) to codes
+/// ([`requantize_i8_to_codes`]); `false` (nothing done) if the operands do not suit the asm.
 #[inline(always)]
 pub(crate) fn dense_i8_codes(
     panels: &[GroupI8],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    channels: (&[i32], [&[i32]; 2]),
     codes: crate::Int8Codes,
     y: &mut [i16],
 ) -> bool {
-    if !fits_i8(panels, groups, x, bias.len()) {
+    let Some(layer) = LayerI8::new(panels, groups, x, channels, y.len()) else {
         return false;
-    }
-    let n = bias.len().min(y.len());
-    let (Some(bias), Some(y)) = (bias.get(..n), y.get_mut(..n)) else {
-        return true;
     };
-    let input = input_i8(groups, x);
     let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
-    let chunks = bias
-        .chunks(CHUNK_I8)
-        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)))
-        .zip(y.chunks_mut(CHUNK_I8));
-    for (k, ((bias, (multiplier, shift)), y)) in chunks.enumerate() {
-        let sums = chunk_i8(panels, input, k, bias, &mut buf);
-        requantize_i8_codes(sums, multiplier, shift, codes, y);
+    let mut first = 0;
+    while first < layer.n {
+        let rows = (layer.n - first).min(CHUNK_I8);
+        layer.sums(first, rows, &mut buf);
+        let (multiplier, shift) = layer.channels;
+        let channels = (multiplier.wrapping_add(first), shift.wrapping_add(first));
+        let y = y.as_mut_ptr().wrapping_add(first);
+        // SAFETY: `sums` wrote rows `0 .. rows` of `buf`; channels `first .. first + rows` of
+        // the multipliers, shifts and `y` are within `n <= y.len()`.
+        unsafe { requantize_i8_to_codes(buf.as_ptr().cast(), channels, codes, y, rows) };
+        first += rows;
     }
     true
 }

@@ -171,11 +171,11 @@ pub fn dot_i8_panels(panels: &[GroupI8], groups: usize, x: &[i16], bias: &[i32],
     });
 }
 
-/// A dense int8 layer's channels: for every output channel `o < bias.len()` its sum `bias[o] +
-/// sum_g sum_j w[o / 4][g][o % 4][j] * x[4g + order[j]]` ([`dot_i8_panels`]) requantized
-/// ([`requantize_i8_in_place`] with `multiplier[o]`, `shift[o]`); `out` takes the values in
-/// channel order, a chunk of channels at a time (128 on the Cortex-M4F, 32 in the portable
-/// code).
+/// A dense int8 layer's channels: for every output channel `o < n = min(bias.len(),
+/// multiplier.len(), shift.len())` its sum `bias[o] + sum_g sum_j w[o / 4][g][o % 4][j] *
+/// x[4g + order[j]]` ([`dot_i8_panels`]) requantized ([`requantize_i8_in_place`] with
+/// `multiplier[o]`, `shift[o]`); `out` takes the values in channel order, a chunk of channels
+/// at a time (128 on the Cortex-M4F, 32 in the portable code).
 #[inline(always)]
 pub fn dense_i8(
     panels: &[GroupI8],
@@ -192,7 +192,7 @@ pub fn dense_i8(
 }
 
 /// [`dense_i8`] to int8 codes: `y[o] = codes.code(v[o])` for every output channel `o <
-/// min(bias.len(), y.len())`, `v[o]` the requantized value ([`requantize_i8_codes`]).
+/// min(n, y.len())`, `v[o]` the requantized value ([`requantize_i8_codes`]).
 #[inline(always)]
 pub fn dense_i8_codes(
     panels: &[GroupI8],

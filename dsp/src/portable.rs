@@ -175,23 +175,31 @@ pub fn dense_i8_codes(
 /// Channels of the portable int8 layer per chunk.
 const CHUNK_I8: usize = 32;
 
-/// The sums of chunk `k` of an int8 layer's channels (`bias` the chunk's biases) by `sums_of`
-/// ([`dot_i8_panels`]'s meaning), in `sums` (the chunk's rows, whole panels).
+/// The `n` channels of an int8 layer, `n = min(bias.len(), multiplier.len(), shift.len(),
+/// most)`, a chunk of [`CHUNK_I8`] at a time: `chunk(first, sums, multiplier, shift)` with the
+/// chunk's first channel, its sums by `sums_of` ([`dot_i8_panels`]'s meaning; whole panels, the
+/// last one's missing rows with zero biases) and its multipliers and shifts.
 #[inline(always)]
-fn chunk_i8<'s>(
-    sums_of: &impl Fn(&[GroupI8], usize, &[i16], &[i32], &mut [i32]),
+fn each_chunk_i8(
+    sums_of: impl Fn(&[GroupI8], usize, &[i16], &[i32], &mut [i32]),
     (panels, groups, x): (&[GroupI8], usize, &[i16]),
-    k: usize,
-    bias: &[i32],
-    sums: &'s mut [i32; CHUNK_I8],
-) -> &'s mut [i32] {
-    let rows = bias.len().next_multiple_of(4).min(CHUNK_I8);
-    let panels = panels
-        .get(k * (CHUNK_I8 / 4) * groups..)
-        .unwrap_or_default();
-    let sums = sums.get_mut(..rows).unwrap_or_default();
-    sums_of(panels, groups, x, bias, sums);
-    sums
+    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    most: usize,
+    mut chunk: impl FnMut(usize, &mut [i32], &[i32], &[i32]),
+) {
+    let n = bias.len().min(multiplier.len()).min(shift.len()).min(most);
+    for first in (0..n).step_by(CHUNK_I8) {
+        let end = (first + CHUNK_I8).min(n);
+        let mut sums = [0i32; CHUNK_I8];
+        let rows = (end - first).next_multiple_of(4);
+        let panels = panels.get(first / 4 * groups..).unwrap_or_default();
+        let (Some(sums), Some(bias)) = (sums.get_mut(..rows), bias.get(first..end)) else {
+            return;
+        };
+        sums_of(panels, groups, x, bias, sums);
+        let (m, s) = (&multiplier[first..end], &shift[first..end]);
+        chunk(first, sums, m, s);
+    }
 }
 
 /// [`crate::dense_i8`] with `sums_of` for each chunk's sums ([`dot_i8_panels`]'s meaning), 32
@@ -202,18 +210,15 @@ pub(crate) fn dense_i8_with(
     panels: &[GroupI8],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    channels: (&[i32], [&[i32]; 2]),
     mut out: impl FnMut(&[i32]),
 ) {
-    let chunks = bias
-        .chunks(CHUNK_I8)
-        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)));
-    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
-        let mut sums = [0i32; CHUNK_I8];
-        let sums = chunk_i8(&sums_of, (panels, groups, x), k, bias, &mut sums);
-        requantize_i8_in_place(sums, multiplier, shift);
-        out(sums.get(..bias.len()).unwrap_or_default());
-    }
+    let layer = (panels, groups, x);
+    each_chunk_i8(sums_of, layer, channels, usize::MAX, |_, sums, m, s| {
+        let sums = sums.get_mut(..m.len()).unwrap_or_default();
+        requantize_i8_in_place(sums, m, s);
+        out(sums);
+    });
 }
 
 /// [`crate::dense_i8_codes`] with `sums_of` for each chunk's sums, 32 channels at a time.
@@ -223,23 +228,15 @@ pub(crate) fn dense_i8_codes_with(
     panels: &[GroupI8],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+    channels: (&[i32], [&[i32]; 2]),
     codes: Int8Codes,
     y: &mut [i16],
 ) {
-    let n = bias.len().min(y.len());
-    let (Some(bias), Some(y)) = (bias.get(..n), y.get_mut(..n)) else {
-        return;
-    };
-    let chunks = bias
-        .chunks(CHUNK_I8)
-        .zip(multiplier.chunks(CHUNK_I8).zip(shift.chunks(CHUNK_I8)))
-        .zip(y.chunks_mut(CHUNK_I8));
-    for (k, ((bias, (multiplier, shift)), y)) in chunks.enumerate() {
-        let mut sums = [0i32; CHUNK_I8];
-        let sums = chunk_i8(&sums_of, (panels, groups, x), k, bias, &mut sums);
-        requantize_i8_codes(sums, multiplier, shift, codes, y);
-    }
+    let layer = (panels, groups, x);
+    each_chunk_i8(sums_of, layer, channels, y.len(), |first, sums, m, s| {
+        let y = y.get_mut(first..).unwrap_or_default();
+        requantize_i8_codes(sums, m, s, codes, y);
+    });
 }
 
 /// One channel of [`crate::requantize_i8_in_place`], as the arm.rs loop computes it.

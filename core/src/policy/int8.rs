@@ -158,16 +158,13 @@ impl<'a> DenseInt8<'a> {
         }
     }
 
-    /// The channels of `y` (at most the layer's outputs) and the layer's per-channel
-    /// parameters for them, to `go`. (The kernels take an input that ends in a partial group
-    /// as it is: no copy to whole blocks.)
+    /// The layer's channels for the kernels: the biases of the outputs that `y` has (at most
+    /// the layer's), the multipliers and shifts. (The kernels take an input that ends in a
+    /// partial group as it is: no copy to whole blocks.)
     #[inline(always)]
-    fn with_channels<T>(&self, y: &mut [T], go: impl FnOnce(&mut [T], (&[i32], [&[i32]; 2]))) {
-        let n = y.len().min(self.desc.outputs as usize);
-        let (Some(y), Some(bias)) = (y.get_mut(..n), self.bias.get(..n)) else {
-            return;
-        };
-        go(y, (bias, [self.multiplier, self.shift]));
+    fn channels_for(&self, outputs: usize) -> (&'a [i32], [&'a [i32]; 2]) {
+        let bias = self.bias.get(..outputs).unwrap_or(self.bias);
+        (bias, [self.multiplier, self.shift])
     }
 
     /// `y[o] = act(requantize(acc[o], multiplier[o], shift[o]))` for every output channel `o`
@@ -176,14 +173,13 @@ impl<'a> DenseInt8<'a> {
     #[inline(always)]
     fn values_into<T>(&self, x: &[i16], y: &mut [T], act: impl Fn(i32) -> T) {
         let groups = Self::panels(self.desc).groups();
-        self.with_channels(y, |y, channels| {
-            let mut y = y.iter_mut();
-            rlfc_dsp::dense_i8(self.panels, groups, x, channels, |values| {
-                // `values` first: it ends the zip without taking an output from `y`.
-                for (&v, y) in values.iter().zip(&mut y) {
-                    *y = act(v);
-                }
-            });
+        let channels = self.channels_for(y.len());
+        let mut y = y.iter_mut();
+        rlfc_dsp::dense_i8(self.panels, groups, x, channels, |values| {
+            // `values` first: it ends the zip without taking an output from `y`.
+            for (&v, y) in values.iter().zip(&mut y) {
+                *y = act(v);
+            }
         });
     }
 
@@ -193,9 +189,8 @@ impl<'a> DenseInt8<'a> {
     #[inline(always)]
     fn codes_into(&self, x: &[i16], y: &mut [i16], codes: Int8Codes) {
         let groups = Self::panels(self.desc).groups();
-        self.with_channels(y, |y, channels| {
-            rlfc_dsp::dense_i8_codes(self.panels, groups, x, channels, codes, y);
-        });
+        let channels = self.channels_for(y.len());
+        rlfc_dsp::dense_i8_codes(self.panels, groups, x, channels, codes, y);
     }
 }
 
@@ -287,8 +282,10 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
                 let t = i32::from(tanh_q12_to_q15(v));
                 divide_by_power_of_two(t, 8).clamp(-128, 127) as i16
             }),
-            Activation::Relu => self.codes_into(x, y, Int8Codes { zero, relu: true }),
-            Activation::Identity => self.codes_into(x, y, Int8Codes { zero, relu: false }),
+            Activation::Relu | Activation::Identity => {
+                let relu = self.desc.activation == Activation::Relu;
+                self.codes_into(x, y, Int8Codes { zero, relu })
+            }
         }
     }
 
