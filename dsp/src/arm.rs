@@ -657,7 +657,7 @@ pub(crate) fn dense_i16(
 
 /// int8, the panels of a chunk of channels in one asm loop: for each panel its four sums
 /// started from their biases (`LDM` to r0-r3), the unrolled blocks of [`dot_i8_i32_blocks`]
-/// over the input's groups but the last (eight to a loop pass, the first pass entered part way,
+/// over the input's groups but the last (sixteen to a loop pass, the first pass entered part way,
 /// as Duff's device does, so that a panel takes no branches to count its odd blocks), the last
 /// group from a copy of its inputs on the stack (zeros past the input's end), the sums stored
 /// (`STM`). After `whole` panels with their biases at `bias`, one more panel with its biases
@@ -668,7 +668,7 @@ pub(crate) fn dense_i16(
 /// is taken, `[sp, #24]` the last group's four inputs (`last`, two halfwords a word), `[sp,
 /// #32]` the address the blocks start at. The weight pointer runs on from one panel to the
 /// next (a panel's four rows are one pass). 15 instructions per panel outside the blocks and
-/// the loop's branch (2 per eight blocks).
+/// the loop's branch (2 per sixteen blocks).
 ///
 /// # Safety
 ///
@@ -686,11 +686,11 @@ unsafe fn panels_i8(
 ) {
     let end = sums.wrapping_add(4 * whole);
     let distance = (bias as usize).wrapping_sub(sums as usize);
-    // `groups - 1` blocks in passes of eight, the first entered at block `skip` in 1..=8 (8:
-    // at the loop's branch, so that no block at all runs for a one-group input).
+    // `groups - 1` blocks in passes of sixteen, the first entered at block `skip` in 1..=16
+    // (16: at the loop's branch, so that no block at all runs for a one-group input).
     let blocks = groups - 1;
-    let skip = (blocks.wrapping_neg().wrapping_sub(1) & 7) + 1;
-    let passes = (blocks + skip) / 8;
+    let skip = (blocks.wrapping_neg().wrapping_sub(1) & 15) + 1;
+    let passes = (blocks + skip) / 16;
     // SAFETY: per panel: 16 bytes of biases read (`bias + 16p`, then `partial`) and of `sums`
     // written at the panel's sums, then `groups - 1` blocks that read 8 bytes of `x` and one
     // 16-byte group each, and one block that reads the 8 bytes of `last` on the stack and the
@@ -709,8 +709,8 @@ unsafe fn panels_i8(
             "str {t}, [sp, #16]",
             "str r0, [sp, #20]",
             "strd {x01}, {x23}, [sp, #24]",
-            // The blocks run eight to a pass, the first pass entered at block `skip` (its
-            // address from the first block's size; 8 is the loop's branch).
+            // The blocks run sixteen to a pass, the first pass entered at block `skip` (its
+            // address from the first block's size; 16 is the loop's branch).
             "str {n}, [sp, #4]",
             "adr {a}, 4f",
             "adr {b}, 5f",
@@ -734,6 +734,14 @@ unsafe fn panels_i8(
             "4:",
             i8_i32_block!("r0", "r1", "r2", "r3"),
             "5:",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
             i8_i32_block!("r0", "r1", "r2", "r3"),
             i8_i32_block!("r0", "r1", "r2", "r3"),
             i8_i32_block!("r0", "r1", "r2", "r3"),
