@@ -44,14 +44,15 @@ impl Rng {
         (self.next() as i32) >> self.below(32)
     }
     /// An int8 layer's multiplier and shift: mostly inside the decoder's bounds (`m >= 0`,
-    /// shift in `[-31, 30]`), else anything.
+    /// shift in `[-31, 30]`, most of them negative, where both roundings act), else anything.
     fn int8_channel(&mut self) -> (i32, i32) {
         match self.below(8) {
             0 => (self.int(), self.next() as i32),
             1 => (self.int(), self.below(80) as i32 - 40),
+            2 => ((self.next() >> 1) as i32, self.below(62) as i32 - 31),
             _ => (
-                (self.next() >> 1) as i32 >> self.below(8),
-                self.below(62) as i32 - 31,
+                (self.next() >> 1) as i32 >> self.below(4),
+                self.below(32) as i32 - 31,
             ),
         }
     }
@@ -223,22 +224,28 @@ fn main() -> ! {
         portable::dense_i16(panels, 1, x, channels, collect(&mut b));
         differ[6] += u32::from(a != b);
 
-        // The int8 requantization over every kind of operand: sums of 0 to 32 bits, multipliers
-        // and shifts in and out of the decoder's bounds, zero points in and out of int8.
-        let n = rng.below(17);
-        let (mut sums, mut multiplier, mut shift) = ([0i32; 16], [0i32; 16], [0i32; 16]);
-        for k in 0..n.min(16) {
-            sums[k] = rng.int();
+        // The int8 requantization over every kind of operand: sums of 0 to 32 bits (or, half of
+        // the time, of the magnitude that a negative shift brings to about int8's range),
+        // multipliers and shifts in and out of the decoder's bounds, zero points in and out of
+        // int8; 0 to 64 channels.
+        let n = rng.below(65);
+        let (mut sums, mut multiplier, mut shift) = ([0i32; 64], [0i32; 64], [0i32; 64]);
+        for k in 0..n {
             (multiplier[k], shift[k]) = rng.int8_channel();
+            let bits = (9 - shift[k].clamp(-23, 0)) as usize;
+            sums[k] = match rng.below(2) {
+                0 => rng.int(),
+                _ => (rng.next() as i32) >> (32 - bits),
+            };
         }
         let (mut a, mut b) = (sums, sums);
-        let (mp, sh) = (&multiplier[..n.min(16)], &shift[..rng.below(17)]);
-        rlfc_dsp::requantize_i8_in_place(&mut a[..n.min(16)], mp, sh);
-        portable::requantize_i8_in_place(&mut b[..n.min(16)], mp, sh);
+        let (mp, sh) = (&multiplier[..n], &shift[..rng.below(65)]);
+        rlfc_dsp::requantize_i8_in_place(&mut a[..n], mp, sh);
+        portable::requantize_i8_in_place(&mut b[..n], mp, sh);
         differ[7] += u32::from(a != b);
         let codes = rng.codes();
-        let (mut a, mut b) = ([0i16; 16], [0i16; 16]);
-        let y = rng.below(17);
+        let (mut a, mut b) = ([0i16; 64], [0i16; 64]);
+        let y = rng.below(65);
         rlfc_dsp::requantize_i8_codes(&sums, mp, sh, codes, &mut a[..y]);
         portable::requantize_i8_codes(&sums, mp, sh, codes, &mut b[..y]);
         differ[8] += u32::from(a != b);
