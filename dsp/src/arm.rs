@@ -125,29 +125,66 @@ macro_rules! pass_i16 {
     };
 }
 
-/// int8 weights, i32 sums, one block: 4 inputs, one group of the 4 rows.
+/// int8 weights, i32 sums, one block: 4 inputs, one group of the 4 rows, the rows' sums in
+/// the four registers named (operands, or r0-r3 where the sums are loaded and stored with
+/// `LDM` / `STM`).
 macro_rules! i8_i32_block {
     () => {
+        i8_i32_block!("{c0}", "{c1}", "{c2}", "{c3}")
+    };
+    ($c0:literal, $c1:literal, $c2:literal, $c3:literal) => {
         concat!(
             "ldrd {x01}, {x23}, [{x}], #8\n",
             "ldrd {a}, {b}, [{w}], #8\n",
             "sxtb16 {t}, {a}\n",
-            "smlad {c0}, {t}, {x01}, {c0}\n",
+            "smlad ",
+            $c0,
+            ", {t}, {x01}, ",
+            $c0,
+            "\n",
             "sxtb16 {a}, {a}, ror #8\n",
-            "smlad {c0}, {a}, {x23}, {c0}\n",
+            "smlad ",
+            $c0,
+            ", {a}, {x23}, ",
+            $c0,
+            "\n",
             "sxtb16 {t}, {b}\n",
-            "smlad {c1}, {t}, {x01}, {c1}\n",
+            "smlad ",
+            $c1,
+            ", {t}, {x01}, ",
+            $c1,
+            "\n",
             "sxtb16 {b}, {b}, ror #8\n",
-            "smlad {c1}, {b}, {x23}, {c1}\n",
+            "smlad ",
+            $c1,
+            ", {b}, {x23}, ",
+            $c1,
+            "\n",
             "ldrd {a}, {b}, [{w}], #8\n",
             "sxtb16 {t}, {a}\n",
-            "smlad {c2}, {t}, {x01}, {c2}\n",
+            "smlad ",
+            $c2,
+            ", {t}, {x01}, ",
+            $c2,
+            "\n",
             "sxtb16 {a}, {a}, ror #8\n",
-            "smlad {c2}, {a}, {x23}, {c2}\n",
+            "smlad ",
+            $c2,
+            ", {a}, {x23}, ",
+            $c2,
+            "\n",
             "sxtb16 {t}, {b}\n",
-            "smlad {c3}, {t}, {x01}, {c3}\n",
+            "smlad ",
+            $c3,
+            ", {t}, {x01}, ",
+            $c3,
+            "\n",
             "sxtb16 {b}, {b}, ror #8\n",
-            "smlad {c3}, {b}, {x23}, {c3}\n",
+            "smlad ",
+            $c3,
+            ", {b}, {x23}, ",
+            $c3,
+            "\n",
         )
     };
 }
@@ -614,6 +651,500 @@ pub(crate) fn dense_i16(
         let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
         requantize_s64_in_place(words, multiplier, shift);
         out(words.get(..bias.len()).unwrap_or_default());
+    }
+    true
+}
+
+/// int8, the panels of a chunk of channels in one asm loop: for each panel its four sums
+/// started from their biases (`LDM` to r0-r3), the unrolled blocks of [`dot_i8_i32_blocks`]
+/// over the input's groups but the last (sixteen to a loop pass, the first pass entered part way,
+/// as Duff's device does, so that a panel takes no branches to count its odd blocks), the last
+/// group from a copy of its inputs on the stack (zeros past the input's end), the sums stored
+/// (`STM`). After `whole` panels with their biases at `bias`, one more panel with its biases
+/// at `partial` if that is not null (a last panel with fewer than four channels, its biases
+/// padded by the caller). The pass's constants live in 40 bytes of stack: `[sp]` the input,
+/// `[sp, #4]` the loop passes, `[sp, #8]` the next panel's sums, `[sp, #12]` the end of the
+/// sums, `[sp, #16]` the distance from the sums to the biases, `[sp, #20]` `partial` until it
+/// is taken, `[sp, #24]` the last group's four inputs (`last`, two halfwords a word), `[sp,
+/// #32]` the address the blocks start at. The weight pointer runs on from one panel to the
+/// next (a panel's four rows are one pass). 15 instructions per panel outside the blocks and
+/// the loop's branch (2 per sixteen blocks).
+///
+/// # Safety
+///
+/// `x` word aligned with `4 * (groups - 1)` readable inputs, `groups >= 1`; `panels` word
+/// aligned with `(whole + p) * groups` readable groups, `p` 1 if `partial` is not null, else 0;
+/// `bias` with `4 * whole` and `partial` (if not null) with 4 readable biases, word aligned;
+/// `sums` with `4 * (whole + p)` writable sums, word aligned.
+#[inline(always)]
+unsafe fn panels_i8(
+    panels: *const GroupI8,
+    (groups, x, last): (usize, *const i16, [u32; 2]),
+    (bias, partial): (*const i32, *const i32),
+    sums: *mut i32,
+    whole: usize,
+) {
+    let end = sums.wrapping_add(4 * whole);
+    let distance = (bias as usize).wrapping_sub(sums as usize);
+    // `groups - 1` blocks in passes of sixteen, the first entered at block `skip` in 1..=16
+    // (16: at the loop's branch, so that no block at all runs for a one-group input).
+    let blocks = groups - 1;
+    let skip = (blocks.wrapping_neg().wrapping_sub(1) & 15) + 1;
+    let passes = (blocks + skip) / 16;
+    // SAFETY: per panel: 16 bytes of biases read (`bias + 16p`, then `partial`) and of `sums`
+    // written at the panel's sums, then `groups - 1` blocks that read 8 bytes of `x` and one
+    // 16-byte group each, and one block that reads the 8 bytes of `last` on the stack and the
+    // panel's last group, all within `x` (`4 * (groups - 1)` inputs) and the panel; `whole`
+    // panels and the partial one: what the caller guarantees, word aligned, as LDRD, LDM and
+    // STM require. The computed branch lands on a block of the loop or past it (the blocks'
+    // addresses from their labels, so each block's size is measured, not assumed). The 40 bytes
+    // of stack are released before the end; no other memory is written, only the declared
+    // registers and the flags.
+    unsafe {
+        asm!(
+            "sub sp, sp, #40",
+            "str {x}, [sp]",
+            "str {a}, [sp, #8]",
+            "str {b}, [sp, #12]",
+            "str {t}, [sp, #16]",
+            "str r0, [sp, #20]",
+            "strd {x01}, {x23}, [sp, #24]",
+            // The blocks run sixteen to a pass, the first pass entered at block `skip` (its
+            // address from the first block's size; 16 is the loop's branch).
+            "str {n}, [sp, #4]",
+            "adr {a}, 4f",
+            "adr {b}, 5f",
+            "sub {b}, {b}, {a}",
+            "mla {a}, r1, {b}, {a}",
+            "orr {a}, {a}, #1",
+            "str {a}, [sp, #32]",
+            "ldr {a}, [sp, #8]",
+            "ldr {b}, [sp, #12]",
+            "cmp {a}, {b}",
+            "beq 8f",
+            "1:",
+            "ldr {a}, [sp, #8]",
+            "ldr {b}, [sp, #16]",
+            "add {b}, {b}, {a}",
+            "ldm {b}, {{r0-r3}}",
+            "ldr {x}, [sp]",
+            "ldr {n}, [sp, #4]",
+            "ldr {t}, [sp, #32]",
+            "bx {t}",
+            "4:",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "5:",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "subs {n}, {n}, #1",
+            "bne 4b",
+            "6:",
+            "add {x}, sp, #24",
+            i8_i32_block!("r0", "r1", "r2", "r3"),
+            "ldr {a}, [sp, #8]",
+            "stm {a}!, {{r0-r3}}",
+            "str {a}, [sp, #8]",
+            "ldr {b}, [sp, #12]",
+            "cmp {a}, {b}",
+            "bne 1b",
+            // The partial panel, once: its biases' distance, the end one panel on.
+            "8:",
+            "ldr {t}, [sp, #20]",
+            "cmp {t}, #0",
+            "beq 9f",
+            "sub {t}, {t}, {a}",
+            "str {t}, [sp, #16]",
+            "add {b}, {a}, #16",
+            "str {b}, [sp, #12]",
+            "mov {t}, #0",
+            "str {t}, [sp, #20]",
+            "b 1b",
+            "9:",
+            "add sp, sp, #40",
+            x = inout(reg) x => _,
+            w = inout(reg) panels => _,
+            n = inout(reg) passes => _,
+            a = inout(reg) sums => _,
+            b = inout(reg) end => _,
+            t = inout(reg) distance => _,
+            x01 = inout(reg) last[0] => _,
+            x23 = inout(reg) last[1] => _,
+            inout("r0") partial => _,
+            inout("r1") skip => _,
+            out("r2") _,
+            out("r3") _,
+        );
+    }
+}
+
+/// One channel of the int8 requantization's loop: the sum `{v}`, the multiplier `{m}` and the
+/// shift loaded; for a negative shift (`MVNS` gives `k = -shift - 1 >= 0`) the 64-bit start
+/// `2^30 + 2^31 c` with `c = 2^k - [v < 0]`, `SMLAL` of `v * m` onto it and the high word
+/// shifted by `k` (12 instructions with the loads); for a shift from 0 up (label `$slow`, back
+/// to `$back`), `v << shift` saturated and `(x * m + 2^30) >> 31`. `$tail` stores the value in
+/// `{hi}`.
+macro_rules! requantize_i8_channel {
+    ($tail:expr, $slow:literal, $back:literal) => {
+        concat!(
+            "ldr {v}, [{src}], #4\n",
+            "ldr {m}, [{mp}], #4\n",
+            "ldr {k}, [{sh}], #4\n",
+            "mvns {k}, {k}\n",
+            "bmi ",
+            $slow,
+            "f\n",
+            "lsl {c}, {one}, {k}\n",
+            "add {c}, {c}, {v}, asr #31\n",
+            "asr {hi}, {c}, #1\n",
+            "lsl {c}, {c}, #31\n",
+            "orr {c}, {c}, #0x40000000\n",
+            "smlal {c}, {hi}, {v}, {m}\n",
+            "asr {hi}, {hi}, {k}\n",
+            $back,
+            ":\n",
+            $tail,
+        )
+    };
+}
+
+/// The shift-from-0-up path of [`requantize_i8_channel!`]: `x = v << shift`, saturated to v's
+/// sign when it does not shift back, then `(x * m + 2^30) >> 31`, back to label `$back`.
+macro_rules! requantize_i8_slow {
+    ($slow:literal, $back:literal) => {
+        concat!(
+            $slow,
+            ":\n",
+            "mvn {k}, {k}\n",
+            "lsl {c}, {v}, {k}\n",
+            "asr {hi}, {c}, {k}\n",
+            "cmp {hi}, {v}\n",
+            "beq 8f\n",
+            "asr {c}, {v}, #31\n",
+            "eor {c}, {c}, #0x80000000\n",
+            "mvn {c}, {c}\n",
+            "8:\n",
+            "mov {v}, #0x40000000\n",
+            "mov {hi}, #0\n",
+            "smlal {v}, {hi}, {c}, {m}\n",
+            "lsl {hi}, {hi}, #1\n",
+            "orr {hi}, {hi}, {v}, lsr #31\n",
+            "b ",
+            $back,
+            "b\n",
+        )
+    };
+}
+
+/// The int8 requantization's loop over `{src} .. {end}`, two channels per pass
+/// ([`requantize_i8_channel!`] twice; an odd count enters at the second), `$tail` storing each
+/// value.
+macro_rules! requantize_i8 {
+    ($tail:expr) => {
+        concat!(
+            "sub {c}, {end}, {src}\n",
+            "tst {c}, #4\n",
+            "bne 2f\n",
+            "1:\n",
+            requantize_i8_channel!($tail, "4", "3"),
+            "2:\n",
+            requantize_i8_channel!($tail, "6", "5"),
+            "cmp {src}, {end}\n",
+            "bne 1b\n",
+            "b 9f\n",
+            requantize_i8_slow!("4", "3"),
+            requantize_i8_slow!("6", "5"),
+            "9:\n",
+        )
+    };
+}
+
+/// [`crate::requantize_i8_in_place`] over `n >= 1` channels: [`requantize_i8!`] with the value
+/// stored over its sum (13 instructions per channel with the loop, for a negative shift).
+///
+/// # Safety
+///
+/// `values`, `multiplier` and `shift` with `n >= 1` readable elements, `values` writable.
+#[inline(always)]
+unsafe fn requantize_i8_values(
+    values: *mut i32,
+    (multiplier, shift): (*const i32, *const i32),
+    n: usize,
+) {
+    // SAFETY: the loop reads value, multiplier and shift `i` and writes value `i` (the 4 bytes
+    // before the advanced pointer), for `i < n`: what the caller guarantees. Writes only the
+    // declared registers and the flags.
+    unsafe {
+        asm!(
+            requantize_i8!("str {hi}, [{src}, #-4]\n"),
+            src = inout(reg) values => _,
+            mp = inout(reg) multiplier => _,
+            sh = inout(reg) shift => _,
+            end = in(reg) values.wrapping_add(n),
+            one = in(reg) 1u32,
+            v = out(reg) _,
+            m = out(reg) _,
+            k = out(reg) _,
+            c = out(reg) _,
+            hi = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`crate::requantize_i8_codes`] over `n >= 1` channels: [`requantize_i8!`], then `USAT` to 0
+/// and up for ReLU, `QADD` of the zero point, `SSAT` to int8 and `STRH` of the code (16
+/// instructions per channel with the loop for a negative shift, 17 with ReLU).
+///
+/// # Safety
+///
+/// `sums`, `multiplier` and `shift` with `n >= 1` readable elements, `y` with `n` writable.
+#[inline(always)]
+unsafe fn requantize_i8_to_codes(
+    sums: *const i32,
+    (multiplier, shift): (*const i32, *const i32),
+    codes: crate::Int8Codes,
+    y: *mut i16,
+    n: usize,
+) {
+    let end = sums.wrapping_add(n);
+    macro_rules! codes {
+        ($relu:expr) => {
+            // SAFETY: the loop reads sum, multiplier and shift `i` and writes code `i` of `y`
+            // (2 bytes), for `i < n`: what the caller guarantees. Writes only the declared
+            // registers and the flags.
+            unsafe {
+                asm!(
+                    requantize_i8!(concat!(
+                        $relu,
+                        "qadd {hi}, {hi}, {zp}\n",
+                        "ssat {hi}, #8, {hi}\n",
+                        "strh {hi}, [{dst}], #2\n",
+                    )),
+                    src = inout(reg) sums => _,
+                    mp = inout(reg) multiplier => _,
+                    sh = inout(reg) shift => _,
+                    dst = inout(reg) y => _,
+                    end = in(reg) end,
+                    zp = in(reg) codes.zero,
+                    one = in(reg) 1u32,
+                    v = out(reg) _,
+                    m = out(reg) _,
+                    k = out(reg) _,
+                    c = out(reg) _,
+                    hi = out(reg) _,
+                    options(nostack),
+                );
+            }
+        };
+    }
+    if codes.relu {
+        codes!("usat {hi}, #31, {hi}\n");
+    } else {
+        codes!("");
+    }
+}
+
+/// [`crate::requantize_i8_in_place`] on the Cortex-M4F ([`requantize_i8_values`]).
+#[inline]
+pub(crate) fn requantize_i8_in_place(values: &mut [i32], multiplier: &[i32], shift: &[i32]) {
+    let n = values.len().min(multiplier.len()).min(shift.len());
+    if n > 0 {
+        // SAFETY: `n` elements of each slice, `values` mutable.
+        unsafe {
+            requantize_i8_values(
+                values.as_mut_ptr(),
+                (multiplier.as_ptr(), shift.as_ptr()),
+                n,
+            )
+        };
+    }
+}
+
+/// [`crate::requantize_i8_codes`] on the Cortex-M4F ([`requantize_i8_to_codes`]).
+#[inline]
+pub(crate) fn requantize_i8_codes(
+    sums: &[i32],
+    multiplier: &[i32],
+    shift: &[i32],
+    codes: crate::Int8Codes,
+    y: &mut [i16],
+) {
+    let n = sums
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    if n > 0 {
+        let channels = (multiplier.as_ptr(), shift.as_ptr());
+        // SAFETY: `n` elements of each slice, `y` mutable.
+        unsafe { requantize_i8_to_codes(sums.as_ptr(), channels, codes, y.as_mut_ptr(), n) };
+    }
+}
+
+/// Rows of [`crate::dense_i8`]'s buffer: the sums of this many output channels at a time (512
+/// B of stack, not zeroed).
+const CHUNK_I8: usize = 128;
+
+/// A layer's operands for [`panels_i8`]: the panels, the input ([`input_i8`]), the biases,
+/// multipliers and shifts of the `n` channels it computes.
+#[derive(Clone, Copy)]
+struct LayerI8 {
+    panels: *const GroupI8,
+    input: (usize, *const i16, [u32; 2]),
+    bias: *const i32,
+    channels: (*const i32, *const i32),
+    n: usize,
+}
+
+impl LayerI8 {
+    /// The layer if [`panels_i8`] takes it: word aligned, every panel of the channels there,
+    /// the input past the groups but the last (the last group's inputs may end early); its
+    /// channels `min(bias.len(), multiplier.len(), shift.len(), most)`.
+    #[inline(always)]
+    fn new(
+        panels: &[GroupI8],
+        groups: usize,
+        x: &[i16],
+        (bias, [multiplier, shift]): (&[i32], [&[i32]; 2]),
+        most: usize,
+    ) -> Option<Self> {
+        let n = bias.len().min(multiplier.len()).min(shift.len()).min(most);
+        let fits = groups > 0
+            && x.len() > 4 * (groups - 1)
+            && panels.len() >= n.div_ceil(4) * groups
+            && word_aligned(x.as_ptr())
+            && word_aligned(panels.as_ptr());
+        fits.then(|| Self {
+            panels: panels.as_ptr(),
+            input: input_i8(groups, x),
+            bias: bias.as_ptr(),
+            channels: (multiplier.as_ptr(), shift.as_ptr()),
+            n,
+        })
+    }
+
+    /// The sums of channels `first .. first + rows` (`rows <= CHUNK_I8`, `first` a multiple
+    /// of 4 and `first + rows <= n`) in `buf` by [`panels_i8`], the last panel's missing rows
+    /// (zero biases) too.
+    #[inline(always)]
+    fn sums(&self, first: usize, rows: usize, buf: &mut [core::mem::MaybeUninit<i32>; CHUNK_I8]) {
+        let whole = rows / 4;
+        let bias = self.bias.wrapping_add(first);
+        let mut padded = [0i32; 4];
+        let partial = if rows % 4 == 0 {
+            core::ptr::null()
+        } else {
+            for (r, p) in padded.iter_mut().enumerate().take(rows % 4) {
+                // SAFETY: bias `first + 4 * whole + r < first + rows <= n` is readable.
+                *p = unsafe { *bias.wrapping_add(4 * whole + r) };
+            }
+            padded.as_ptr()
+        };
+        let panels = self.panels.wrapping_add(first / 4 * self.input.0);
+        // SAFETY: `new` checked the input, and that the panels of all `n` channels are there;
+        // `4 * whole` biases from `first` are readable, `padded` has 4; `buf` has `CHUNK_I8 >=
+        // rows.next_multiple_of(4)` sums (`CHUNK_I8` a multiple of 4).
+        unsafe {
+            panels_i8(
+                panels,
+                self.input,
+                (bias, partial),
+                buf.as_mut_ptr().cast(),
+                whole,
+            )
+        };
+    }
+}
+
+/// The input as [`panels_i8`] takes it: `groups`, the input, and the last group's four inputs
+/// (0 past the end of `x`) as two words of two halfwords.
+#[inline(always)]
+fn input_i8(groups: usize, x: &[i16]) -> (usize, *const i16, [u32; 2]) {
+    let at = 4 * (groups - 1);
+    let words = match x.get(at..at + 4) {
+        Some(&[a, b, c, d]) => [(a, b), (c, d)],
+        _ => {
+            let code = |j: usize| x.get(at + j).copied().unwrap_or(0);
+            [(code(0), code(1)), (code(2), code(3))]
+        }
+    };
+    let word = |(low, high): (i16, i16)| u32::from(low as u16) | u32::from(high as u16) << 16;
+    (groups, x.as_ptr(), words.map(word))
+}
+
+/// [`crate::dense_i8`] on the Cortex-M4F: each chunk's sums ([`LayerI8::sums`]) in a buffer of
+/// [`CHUNK_I8`] rows left uninitialized, requantized in place ([`requantize_i8_values`]);
+/// `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i8(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) -> bool {
+    let Some(layer) = LayerI8::new(panels, groups, x, channels, usize::MAX) else {
+        return false;
+    };
+    let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
+    let mut first = 0;
+    while first < layer.n {
+        let rows = (layer.n - first).min(CHUNK_I8);
+        layer.sums(first, rows, &mut buf);
+        let (multiplier, shift) = layer.channels;
+        let channels = (multiplier.wrapping_add(first), shift.wrapping_add(first));
+        let values = buf.as_mut_ptr().cast::<i32>();
+        // SAFETY: `sums` wrote rows `0 .. rows` of `buf`; channels `first .. first + rows` of
+        // the multipliers and shifts are within `n`.
+        let values = unsafe {
+            requantize_i8_values(values, channels, rows);
+            core::slice::from_raw_parts(values, rows)
+        };
+        out(values);
+        first += rows;
+    }
+    true
+}
+
+/// [`crate::dense_i8_codes`] on the Cortex-M4F: each chunk's sums ([`LayerI8::sums`]) to codes
+/// ([`requantize_i8_to_codes`]); `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i8_codes(
+    panels: &[GroupI8],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i32], [&[i32]; 2]),
+    codes: crate::Int8Codes,
+    y: &mut [i16],
+) -> bool {
+    let Some(layer) = LayerI8::new(panels, groups, x, channels, y.len()) else {
+        return false;
+    };
+    let mut buf = [core::mem::MaybeUninit::<i32>::uninit(); CHUNK_I8];
+    let mut first = 0;
+    while first < layer.n {
+        let rows = (layer.n - first).min(CHUNK_I8);
+        layer.sums(first, rows, &mut buf);
+        let (multiplier, shift) = layer.channels;
+        let channels = (multiplier.wrapping_add(first), shift.wrapping_add(first));
+        let y = y.as_mut_ptr().wrapping_add(first);
+        // SAFETY: `sums` wrote rows `0 .. rows` of `buf`; channels `first .. first + rows` of
+        // the multipliers, shifts and `y` are within `n <= y.len()`.
+        unsafe { requantize_i8_to_codes(buf.as_ptr().cast(), channels, codes, y, rows) };
+        first += rows;
     }
     true
 }
