@@ -33,7 +33,7 @@ use super::error::{PolicyError, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
     Block, ChannelBounds, Layer, LayerQuant, MAX_PARTS, OutputQuant, PANEL_ROWS, Panels, bias_of,
-    channels, check_symmetric, push_padding, push_part, push_values, round_to_i32, typed,
+    channels, check_symmetric, push_padding, push_part, push_values, round_for_codes, typed,
     whole_blocks,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
@@ -460,11 +460,11 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     }
 
     /// `q[i] = clamp(round(x[i] / input_scale), -32767, 32767)`, rounding half away from zero
-    /// (as `libm::roundf`).
+    /// (as `libm::roundf`; [`round_for_codes`]).
     fn quantize_input(&self, x: &[f32], q: &mut [i16]) {
         let scale = self.quant.input_scale;
         for (q, &x) in q.iter_mut().zip(x) {
-            *q = round_to_i32(x / scale).clamp(-32767, 32767) as i16;
+            *q = round_for_codes(x / scale).clamp(-32767, 32767) as i16;
         }
     }
 

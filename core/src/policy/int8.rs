@@ -33,7 +33,7 @@ use super::error::{PolicyError, QuantFault, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
 use super::layer::{
     Block, Layer, LayerQuant, MAX_PARTS, OutputQuant, Panels, channels, positive_finite,
-    push_padding, push_part, push_values, typed,
+    push_padding, push_part, push_values, round_for_codes, typed,
 };
 use super::tanh::{TANH_OUTPUT_SCALE, tanh_q12_to_q15};
 
@@ -82,20 +82,6 @@ pub fn divide_by_power_of_two(dividend: i32, exponent: u32) -> i32 {
         result += 1;
     }
     result
-}
-
-/// `v` rounded half away from zero as the int8 codes need it: `libm::roundf(v)` for `|v| <
-/// 2^30`, above a value of at least 2^30 with `v`'s sign (NaN: 0), so that with any zero point
-/// in `[-128, 127]` the clamped code is the one of
-/// [`round_to_i32`](super::layer::round_to_i32) (test below).
-///
-/// From one truncating conversion and no float comparison: `n = trunc(2v)` (doubling is exact;
-/// the conversion saturates), then `ceil(n / 2)` for `n >= 0` (`floor(v + 1/2)`) and `floor(n /
-/// 2)` below (`-floor(-v + 1/2)`).
-#[inline(always)]
-pub(crate) fn round_for_int8(v: f32) -> i32 {
-    let n = (v + v) as i32;
-    (n >> 1) + (n & !(n >> 31) & 1)
 }
 
 /// The byte of an int8 group's word that holds input `k` of the group.
@@ -275,11 +261,11 @@ impl<'a> Layer<'a> for DenseInt8<'a> {
     }
 
     /// `q[i] = clamp(round(x[i] / input_scale) + input_zero_point, -128, 127)`, rounding half
-    /// away from zero (as `libm::roundf`; [`round_for_int8`]).
+    /// away from zero (as `libm::roundf`; [`round_for_codes`]).
     fn quantize_input(&self, x: &[f32], q: &mut [i16]) {
         let (scale, zero) = (self.quant.input_scale, self.quant.input_zero_point);
         for (q, &x) in q.iter_mut().zip(x) {
-            *q = round_for_int8(x / scale)
+            *q = round_for_codes(x / scale)
                 .saturating_add(zero)
                 .clamp(-128, 127) as i16;
         }
@@ -386,7 +372,6 @@ fn check_quant(
 
 #[cfg(test)]
 mod tests {
-    use super::super::layer::round_to_i32;
     use super::*;
 
     /// CMSIS-NN's reference arithmetic in i64, written out directly.
@@ -428,44 +413,6 @@ mod tests {
             let m = (1 << 30) + (state >> 2) as i32 % (1 << 30);
             let s = -((state >> 27) as i32);
             assert_eq!(requantize(val, m, s), reference(val, m, s), "{val} {m} {s}");
-        }
-    }
-
-    #[test]
-    fn the_int8_rounding_gives_round_to_i32s_codes_for_every_zero_point() {
-        let mut values = std::vec![
-            0.0f32,
-            -0.0,
-            0.49999997,
-            -0.49999997,
-            8388607.5,
-            -8388607.5,
-            1073741760.0,
-            -1073741760.0,
-            1073741824.0,
-            -1073741824.0,
-            2147483648.0,
-            -2147483904.0,
-            f32::MAX,
-            f32::MIN,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NAN,
-            f32::MIN_POSITIVE,
-            1e-45,
-        ];
-        values.extend((-1200..1200).map(|k| k as f32 * 0.25));
-        // Bit patterns across the whole f32 range, every 9973rd.
-        values.extend((0..=u32::MAX).step_by(9973).map(f32::from_bits));
-        for v in values {
-            let (new, old) = (round_for_int8(v), round_to_i32(v));
-            if v.abs() < 1073741824.0 {
-                assert_eq!(new, old, "{v:e}");
-            }
-            for zero in -128..=127 {
-                let code = |r: i32| r.saturating_add(zero).clamp(-128, 127);
-                assert_eq!(code(new), code(old), "{v:e} {zero}");
-            }
         }
     }
 

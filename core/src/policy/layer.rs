@@ -373,6 +373,20 @@ pub(crate) fn round_to_i32(v: f32) -> i32 {
     }
 }
 
+/// `v` rounded half away from zero for codes clamped to a range inside `[-2^30 + 128, 2^30 -
+/// 128]` (int8's with any zero point in `[-128, 127]`, int16's): `libm::roundf(v)` for `|v| <
+/// 2^30`, above a value of at least 2^30 with `v`'s sign (NaN: 0), so that the clamped code is
+/// [`round_to_i32`]'s (test below).
+///
+/// From one truncating conversion and no float comparison: `n = trunc(2v)` (doubling is exact;
+/// the conversion saturates), then `ceil(n / 2)` for `n >= 0` (`floor(v + 1/2)`) and `floor(n /
+/// 2)` below (`-floor(-v + 1/2)`).
+#[inline(always)]
+pub(crate) fn round_for_codes(v: f32) -> i32 {
+    let n = (v + v) as i32;
+    (n >> 1) + (n & !(n >> 31) & 1)
+}
+
 /// A fixed-point layer's bias, multiplier and shift of one channel.
 pub(crate) type Channel<B> = (B, i32, i32);
 
@@ -440,6 +454,46 @@ pub(crate) fn bias_of<B: Copy + Default>(bias: &[B], o: usize) -> B {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_codes_rounding_gives_round_to_i32s_int8_and_int16_codes() {
+        let mut values = std::vec![
+            0.0f32,
+            -0.0,
+            0.49999997,
+            -0.49999997,
+            8388607.5,
+            -8388607.5,
+            1073741760.0,
+            -1073741760.0,
+            1073741824.0,
+            -1073741824.0,
+            2147483648.0,
+            -2147483904.0,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MIN_POSITIVE,
+            1e-45,
+        ];
+        values.extend((-1200..1200).map(|k| k as f32 * 0.25));
+        // Bit patterns across the whole f32 range, every 9973rd.
+        values.extend((0..=u32::MAX).step_by(9973).map(f32::from_bits));
+        for v in values {
+            let (new, old) = (round_for_codes(v), round_to_i32(v));
+            if v.abs() < 1073741824.0 {
+                assert_eq!(new, old, "{v:e}");
+            }
+            for zero in -128..=127 {
+                let code = |r: i32| r.saturating_add(zero).clamp(-128, 127);
+                assert_eq!(code(new), code(old), "{v:e} {zero}");
+            }
+            let int16 = |r: i32| r.clamp(-32767, 32767);
+            assert_eq!(int16(new), int16(old), "{v:e}");
+        }
+    }
 
     #[test]
     fn rounding_matches_libm_roundf_on_every_kind_of_value() {
