@@ -511,16 +511,19 @@ fn checkpoint_tables(md: &mut String, algos: &[AlgoData<'_>], checkpoints: &[usi
                 walks.push(100.0 * e.walk_rate());
                 speeds.push(e.mean_speed());
             }
-            let _ = writeln!(
-                md,
-                "| **{} (over seeds)** | {} | {} | {} % | {} % | {} |",
-                algo_title(a.algorithm),
-                fmt_pm(&rets, 1),
-                fmt_pm(&dists, 2),
-                fmt_pm(&falls, 0),
-                fmt_pm(&walks, 0),
-                fmt_pm(&speeds, 3)
-            );
+            // One seed has no spread over seeds: its row above is all there is.
+            if rets.len() >= 2 {
+                let _ = writeln!(
+                    md,
+                    "| **{} (over seeds)** | {} | {} | {} % | {} % | {} |",
+                    algo_title(a.algorithm),
+                    fmt_pm(&rets, 1),
+                    fmt_pm(&dists, 2),
+                    fmt_pm(&falls, 0),
+                    fmt_pm(&walks, 0),
+                    fmt_pm(&speeds, 3)
+                );
+            }
         }
         let _ = writeln!(md);
     }
@@ -600,7 +603,12 @@ fn matlab_table(md: &mut String, algos: &[AlgoData<'_>]) {
         a.and_then(|a| {
             let avg = a.average_reward.points.get(e - 1)?;
             let q0 = a.q0.points.get(e - 1)?;
-            Some(format!("{:.1} +- {:.1} / {:.1}", avg.1, avg.2, q0.1))
+            // One seed has no spread over seeds to print.
+            Some(if a.runs.len() >= 2 {
+                format!("{:.1} +- {:.1} / {:.1}", avg.1, avg.2, q0.1)
+            } else {
+                format!("{:.1} / {:.1}", avg.1, q0.1)
+            })
         })
     };
     let of = |algorithm| algos.iter().find(|a| a.algorithm == algorithm);
@@ -625,7 +633,8 @@ fn matlab_table(md: &mut String, algos: &[AlgoData<'_>]) {
     let _ = writeln!(md, "## Against MATLAB's example\n");
     let _ = writeln!(
         md,
-        "AverageReward (mean +- std over seeds) / EpisodeQ0 (mean), here and in MATLAB's own \
+        "AverageReward (mean +- std over seeds, where there are several) / EpisodeQ0 (mean), \
+         here and in MATLAB's own \
          comparison (3-D Simscape biped, 5 seeds per agent, means; docs/references.md). The \
          plants differ (planar rapier2d here), so agreement is in the shape and the ordering, \
          not the digits.\n"
