@@ -217,7 +217,7 @@ pub struct PolicyFigures {
     pub mean_return: f32,
     /// Mean return of the host reference run.
     pub host_mean_return: f32,
-    /// `mean_return / host_mean_return`.
+    /// `mean_return / host_mean_return` (NaN when the host's return is 0).
     pub return_ratio: f32,
     /// Mean distance walked on the device (the biped), metres.
     pub mean_distance: f32,
@@ -281,14 +281,16 @@ impl PolicyFigures {
             },
             report.hello.obs_dim
         );
+        // A host return of 0 (the noise plant's) has no ratio to give.
+        let ratio = if self.return_ratio.is_finite() {
+            format!("{:.1} %", 100.0 * self.return_ratio)
+        } else {
+            "no ratio: the host's return is 0".to_string()
+        };
         let _ = writeln!(
             s,
-            "return: {:.3} on the device, {:.3} on the host ({:.1} %); distance {:.3} m vs {:.3} m",
-            self.mean_return,
-            self.host_mean_return,
-            100.0 * self.return_ratio,
-            self.mean_distance,
-            self.host_mean_distance
+            "return: {:.3} on the device, {:.3} on the host ({ratio}); distance {:.3} m vs {:.3} m",
+            self.mean_return, self.host_mean_return, self.mean_distance, self.host_mean_distance
         );
         if let (Some(per), Some(worst), Some(service)) = (
             self.instructions_per_step,
