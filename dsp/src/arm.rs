@@ -98,11 +98,14 @@ macro_rules! i16_block {
     };
 }
 
-/// int16, one pass of [`dot_i16_panels`] over the current pair of rows: its two biases from
-/// `{s}` plus the distance to the biases (on the stack), the input from its start and the group count from the stack, an odd last group, the
-/// unrolled blocks, the sums back to `{s}` (which moves on 16 bytes).
+/// int16, one pass of [`panels_i16`] over the current pair of rows: its two biases from `{s}`
+/// plus the distance to the biases (`[sp, #20]`), the input from its start (`[sp]`), the loop
+/// passes (`[sp, #4]`), the unrolled blocks of [`dot_i16_blocks`] sixteen to a loop pass, the
+/// first pass entered at the address in `[sp, $entry]` (labels `$first` and `$second`: the first
+/// two blocks), then `$odd` (an odd last group, or nothing), the sums back to `{s}` (which moves
+/// on 16 bytes).
 macro_rules! pass_i16 {
-    () => {
+    ($entry:literal, $first:literal, $second:literal, $odd:expr) => {
         concat!(
             "ldr {a}, [sp, #20]\n",
             "add {a}, {a}, {s}\n",
@@ -110,17 +113,50 @@ macro_rules! pass_i16 {
             "ldrd {l1}, {h1}, [{a}, #8]\n",
             "ldr {x}, [sp]\n",
             "ldr {n}, [sp, #4]\n",
-            "lsrs {n}, {n}, #1\n",
-            "bcc 7f\n",
-            "ldr {x01}, [{x}, {n}, lsl #3]\n",
-            "add {a}, {w}, {n}, lsl #5\n",
-            "ldrd {a}, {b}, [{a}]\n",
-            "smlald {l0}, {h0}, {a}, {x01}\n",
-            "smlald {l1}, {h1}, {b}, {x01}\n",
-            "7:\n",
-            unrolled!(i16_block!()),
+            "ldr {a}, [sp, #",
+            $entry,
+            "]\n",
+            "bx {a}\n",
+            $first,
+            ":\n",
+            i16_block!(),
+            $second,
+            ":\n",
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            "subs {n}, {n}, #1\n",
+            "bne ",
+            $first,
+            "b\n",
+            $odd,
             "strd {l1}, {h1}, [{s}, #8]\n",
             "strd {l0}, {h0}, [{s}], #16\n",
+        )
+    };
+}
+
+/// The odd last group of a pass of [`pass_i16!`], after the blocks have moved the input and the
+/// weight pointer to it: `LDR` of its 2 inputs, `LDRD` of the 2 rows' words, two `SMLALD`.
+macro_rules! odd_group_i16 {
+    () => {
+        concat!(
+            "ldr {x01}, [{x}]\n",
+            "ldrd {a}, {b}, [{w}]\n",
+            "smlald {l0}, {h0}, {a}, {x01}\n",
+            "smlald {l1}, {h1}, {b}, {x01}\n",
         )
     };
 }
@@ -401,12 +437,15 @@ pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
 }
 
 /// int16, whole panels of a layer in one asm loop: for each panel, rows 0-1 then rows 2-3,
-/// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (an odd
-/// last group first, then the unrolled blocks), then stored to `sums`. The pass's constants
-/// live in 24 bytes of stack: `[sp]` the input, `[sp, #4]` the groups, `[sp, #8]` and `[sp,
-/// #12]` the weight pointer's moves between passes, `[sp, #16]` the end of the sums, `[sp, #20]`
-/// the distance from the sums to the biases. About 22 instructions per pair of rows outside the
-/// multiply-adds.
+/// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (the
+/// blocks sixteen to a loop pass, the first pass entered part way, as Duff's device does, so
+/// that a pass takes no branches to count its odd blocks; an odd last group after the blocks,
+/// in the copy of the loop for an odd `groups`), then stored to `sums`. The pass's constants
+/// live in 32 bytes of stack: `[sp]` the input, `[sp, #4]` the loop passes, `[sp, #8]` and
+/// `[sp, #12]` the weight pointer's moves between passes, `[sp, #16]` the end of the sums,
+/// `[sp, #20]` the distance from the sums to the biases, `[sp, #24]` and `[sp, #28]` the
+/// addresses the two passes' blocks start at. 12 instructions per pair of rows outside the
+/// multiply-adds (16 with an odd last group), 2 more per sixteen blocks, and 7 per panel.
 ///
 /// # Safety
 ///
@@ -430,45 +469,77 @@ unsafe fn panels_i16(
     let on = (16 * (groups - 2 * blocks)).wrapping_sub(8) as u32;
     let end = sums.wrapping_add(4 * count);
     let distance = (bias as usize).wrapping_sub(sums as usize);
-    // SAFETY: per pass: the odd last group reads 4 bytes of `x` at input `2 * (groups - 1)` and
-    // 8 bytes of the panel's last group; the blocks read 8 bytes of `x` and 2 x 8 bytes of
-    // weights each, all within `x` (`2 * groups` inputs) and the panel (`groups` groups of 16
-    // bytes, rows 0-1 at offset 0, rows 2-3 at offset 8); `count` panels are read, and 16 bytes
-    // of `bias` read and of `sums` written per pass, 2 passes per panel, up to `end`: what the
-    // caller guarantees, word aligned. The 24 bytes pushed are popped before the end; no other
-    // memory is written, only the declared registers and the flags.
-    unsafe {
-        asm!(
-            "str {x23}, [sp, #-4]!",
-            "str {b}, [sp, #-4]!",
-            "str {a}, [sp, #-4]!",
-            "str {x01}, [sp, #-4]!",
-            "str {n}, [sp, #-4]!",
-            "str {x}, [sp, #-4]!",
-            "1:",
-            pass_i16!(),
-            "ldr {a}, [sp, #8]",
-            "sub {w}, {w}, {a}",
-            pass_i16!(),
-            "ldr {a}, [sp, #12]",
-            "add {w}, {w}, {a}",
-            "ldr {a}, [sp, #16]",
-            "cmp {s}, {a}",
-            "bne 1b",
-            "add sp, sp, #24",
-            x = inout(reg) x => _,
-            w = inout(reg) panels => _,
-            n = inout(reg) groups => _,
-            s = inout(reg) sums => _,
-            x01 = inout(reg) back => _,
-            a = inout(reg) on => _,
-            b = inout(reg) end => _,
-            x23 = inout(reg) distance => _,
-            l0 = out(reg) _,
-            h0 = out(reg) _,
-            l1 = out(reg) _,
-            h1 = out(reg) _,
-        );
+    // `blocks` blocks in passes of sixteen, the first entered at block `skip` in 0..16, or at
+    // the loop's branch (16) for no block at all.
+    let skip = if blocks == 0 {
+        16
+    } else {
+        blocks.wrapping_neg() & 15
+    };
+    let passes = (blocks + skip) / 16;
+    macro_rules! panels {
+        ($odd:expr) => {
+            // SAFETY: per pass: the blocks read 8 bytes of `x` and 2 x 8 bytes of weights
+            // each, the odd last group (if `groups` is odd) 4 bytes of `x` at input `2 *
+            // (groups - 1)` and 8 bytes of the panel's last group, all within `x` (`2 *
+            // groups` inputs) and the panel (`groups` groups of 16 bytes, rows 0-1 at offset
+            // 0, rows 2-3 at offset 8); `count` panels are read, and 16 bytes of `bias` read
+            // and of `sums` written per pass, 2 passes per panel, up to `end`: what the caller
+            // guarantees, word aligned. The computed branches land on a block of their pass's
+            // loop or on its branch (the blocks' addresses from their labels, so each block's
+            // size is measured, not assumed). The 32 bytes of stack are released before the
+            // end; no other memory is written, only the declared registers and the flags.
+            unsafe {
+                asm!(
+                    "sub sp, sp, #32",
+                    "str {x}, [sp]",
+                    "str {n}, [sp, #4]",
+                    "strd {x01}, {x23}, [sp, #8]",
+                    "strd {a}, {b}, [sp, #16]",
+                    // Each pass's first block to run: its first block's address plus `skip`
+                    // blocks (the size from the first two blocks' labels), in Thumb state.
+                    "adr {a}, 2f",
+                    "adr {b}, 3f",
+                    "sub {b}, {b}, {a}",
+                    "mul {b}, {b}, {l0}",
+                    "add {a}, {a}, {b}",
+                    "orr {a}, {a}, #1",
+                    "str {a}, [sp, #24]",
+                    "adr {a}, 4f",
+                    "add {a}, {a}, {b}",
+                    "orr {a}, {a}, #1",
+                    "str {a}, [sp, #28]",
+                    "1:",
+                    pass_i16!("24", "2", "3", $odd),
+                    "ldr {a}, [sp, #8]",
+                    "sub {w}, {w}, {a}",
+                    pass_i16!("28", "4", "5", $odd),
+                    "ldr {a}, [sp, #12]",
+                    "add {w}, {w}, {a}",
+                    "ldr {a}, [sp, #16]",
+                    "cmp {s}, {a}",
+                    "bne 1b",
+                    "add sp, sp, #32",
+                    x = inout(reg) x => _,
+                    w = inout(reg) panels => _,
+                    n = inout(reg) passes => _,
+                    s = inout(reg) sums => _,
+                    x01 = inout(reg) back => _,
+                    x23 = inout(reg) on => _,
+                    a = inout(reg) end => _,
+                    b = inout(reg) distance => _,
+                    l0 = inout(reg) skip => _,
+                    h0 = out(reg) _,
+                    l1 = out(reg) _,
+                    h1 = out(reg) _,
+                );
+            }
+        };
+    }
+    if groups % 2 == 1 {
+        panels!(odd_group_i16!());
+    } else {
+        panels!("");
     }
 }
 
