@@ -543,16 +543,139 @@ unsafe fn panels_i16(
     }
 }
 
-/// [`crate::requantize_s64_in_place`] for every channel, one pass: `LDRD` of the sum, the
-/// multiplier reduced to Q15 (`USAT`), then one of three paths by `a = shift + 17`:
-///
-/// - `a` in 0..=16 (`k = 32 - a` at most 32): the multiplier scaled to `m15 << a` and the
-///   product's top word taken with its rounding by `UMAAL` + `SMLAL` (the 96-bit product), the
-///   saturation checked on its high word (20 instructions per channel with the loop);
-/// - `a < 0` (`k = 32 + s` above 32, `s = -a`): the product's high word by `UMULL` + `MLA`, which
-///   holds it whole inside the decoder's bounds, then `+ 2^(s-1)` and `>> s` (23);
-/// - `a > 16` (`shift >= 0`, which no quantizer of rlfc writes): the 64-bit shift by `k` from
-///   three register shifts (about 40).
+/// One channel of the int16 requantization's loop ([`requantize_s64_in_place`]): `LDRD` of the
+/// sum, the multiplier reduced to Q15 (`USAT`), then `a = shift + 17`; `ADDS` sets the carry
+/// exactly for `a` in 0..=16 (`shift` in `[-17, -1]`, where the quantizers of rlfc put their
+/// channels), the fast path: the multiplier scaled to `m15 << a` and the product's top word
+/// taken with its rounding by `UMAAL` + `SMLAL` (the 96-bit product), the saturation checked on
+/// its high word. The other paths (labels `$sat`, `$slow`, `$wide` of
+/// [`requantize_s64_paths!`]) come back to label `$back`, where `$tail` stores the value in
+/// `{ph}`.
+macro_rules! requantize_s64_channel {
+    ($tail:expr, $back:literal, $sat:literal, $slow:literal) => {
+        concat!(
+            "ldrd {lo}, {hi}, [{src}], #8\n",
+            "ldr {m}, [{mp}], #4\n",
+            "ldr {a}, [{sp}], #4\n",
+            "add {m}, {m}, #0x8000\n",
+            "lsr {m}, {m}, #16\n",
+            "usat {m}, #15, {m}\n",
+            "adds {a}, {a}, #17\n",
+            "bcc ",
+            $slow,
+            "f\n",
+            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated.
+            "lsl {m}, {m}, {a}\n",
+            "mov {pl}, #0x80000000\n",
+            "mov {ph}, #0\n",
+            "umaal {pl}, {ph}, {lo}, {m}\n",
+            "mov {t}, #0\n",
+            "smlal {ph}, {t}, {hi}, {m}\n",
+            "cmp {t}, {ph}, asr #31\n",
+            "bne ",
+            $sat,
+            "f\n",
+            $back,
+            ":\n",
+            $tail,
+        )
+    };
+}
+
+/// The paths of [`requantize_s64_channel!`] off its fast one, each back to label `$back`:
+/// `$sat` the saturation to the sign of the high word `{t}`; `$slow` for `a < 0` (`k = 32 + s`
+/// above 32, `s = -a`): the product's high word by `UMULL` + `MLA`, which holds it whole inside
+/// the decoder's bounds, then `+ 2^(s-1)` and `>> s`; `$wide` for `a > 16` (`shift >= 0`, which
+/// no quantizer of rlfc writes): the 64-bit shift by `k` from three register shifts.
+macro_rules! requantize_s64_paths {
+    ($back:literal, $sat:literal, $slow:literal, $wide:literal) => {
+        concat!(
+            $sat,
+            ":\n",
+            "asr {t}, {t}, #31\n",
+            "eor {ph}, {t}, #0x80000000\n",
+            "mvn {ph}, {ph}\n",
+            "b ",
+            $back,
+            "b\n",
+            $slow,
+            ":\n",
+            "cmp {a}, #0\n",
+            "bgt ",
+            $wide,
+            "f\n",
+            // k > 32: ((high word of sum * m15) + 2^(s-1)) >> s, s = -a.
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "mla {ph}, {hi}, {m}, {ph}\n",
+            "rsb {a}, {a}, #0\n",
+            "sub {t}, {a}, #1\n",
+            "mov {pl}, #1\n",
+            "lsl {t}, {pl}, {t}\n",
+            "add {ph}, {ph}, {t}\n",
+            "asr {ph}, {ph}, {a}\n",
+            "b ",
+            $back,
+            "b\n",
+            $wide,
+            ":\n",
+            // shift >= 0: k - 1 = clamp(14 - shift, 0, 63), the 64-bit shift by k.
+            "rsb {a}, {a}, #31\n",
+            "usat {a}, #6, {a}\n",
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "mla {ph}, {hi}, {m}, {ph}\n",
+            "mov {lo}, #1\n",
+            "lsl {t}, {lo}, {a}\n",
+            "adds {pl}, {pl}, {t}\n",
+            "sub {hi}, {a}, #32\n",
+            "lsl {t}, {lo}, {hi}\n",
+            "adc {ph}, {ph}, {t}\n",
+            "add {a}, {a}, #1\n",
+            "rsb {t}, {a}, #32\n",
+            "lsl {m}, {ph}, {t}\n",
+            "lsr {t}, {pl}, {a}\n",
+            "orr {m}, {m}, {t}\n",
+            "subs {t}, {a}, #32\n",
+            "it gt\n",
+            "asrgt {m}, {ph}, {t}\n",
+            "asr {t}, {ph}, {a}\n",
+            "mov {ph}, {m}\n",
+            "cmp {t}, {m}, asr #31\n",
+            "beq ",
+            $back,
+            "b\n",
+            "b ",
+            $sat,
+            "b\n",
+        )
+    };
+}
+
+/// The int16 requantization's loop over the sums `{src} .. {end}`, two channels per pass
+/// ([`requantize_s64_channel!`] twice; an odd count enters at the second), `$tail` storing each
+/// value.
+macro_rules! requantize_s64 {
+    ($tail:expr) => {
+        concat!(
+            "sub {t}, {end}, {src}\n",
+            "tst {t}, #8\n",
+            "bne 2f\n",
+            "1:\n",
+            requantize_s64_channel!($tail, "10", "11", "12"),
+            "2:\n",
+            requantize_s64_channel!($tail, "20", "21", "22"),
+            "cmp {src}, {end}\n",
+            "bne 1b\n",
+            "b 9f\n",
+            requantize_s64_paths!("10", "11", "12", "13"),
+            requantize_s64_paths!("20", "21", "22", "23"),
+            "9:\n",
+        )
+    };
+}
+
+/// [`crate::requantize_s64_in_place`] for every channel: [`requantize_s64!`] with the value
+/// stored over the sum's first word (18 instructions per channel with the loop on the fast
+/// path, about 24 for `shift` below -17, about 40 from 0 up).
 #[inline]
 pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
     let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
@@ -568,73 +691,7 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
     // registers and the flags.
     unsafe {
         asm!(
-            "1:",
-            "ldrd {lo}, {hi}, [{src}], #8",
-            "ldr {m}, [{mp}], #4",
-            "ldr {a}, [{sp}], #4",
-            "add {m}, {m}, #0x8000",
-            "lsr {m}, {m}, #16",
-            "usat {m}, #15, {m}",
-            "add {a}, {a}, #17",
-            "cmp {a}, #16",
-            "bhi 3f",
-            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated.
-            "lsl {m}, {m}, {a}",
-            "mov {pl}, #0x80000000",
-            "mov {ph}, #0",
-            "umaal {pl}, {ph}, {lo}, {m}",
-            "mov {t}, #0",
-            "smlal {ph}, {t}, {hi}, {m}",
-            "cmp {t}, {ph}, asr #31",
-            "beq 2f",
-            "5:",
-            "asr {t}, {t}, #31",
-            "eor {ph}, {t}, #0x80000000",
-            "mvn {ph}, {ph}",
-            "2:",
-            "str {ph}, [{dst}], #4",
-            "cmp {src}, {end}",
-            "bne 1b",
-            "b 9f",
-            "3:",
-            "cmp {a}, #0",
-            "bgt 4f",
-            // k > 32: ((high word of sum * m15) + 2^(s-1)) >> s, s = -a.
-            "umull {pl}, {ph}, {lo}, {m}",
-            "mla {ph}, {hi}, {m}, {ph}",
-            "rsb {a}, {a}, #0",
-            "sub {t}, {a}, #1",
-            "mov {pl}, #1",
-            "lsl {t}, {pl}, {t}",
-            "add {ph}, {ph}, {t}",
-            "asr {ph}, {ph}, {a}",
-            "b 2b",
-            "4:",
-            // shift >= 0: k - 1 = clamp(14 - shift, 0, 63), the 64-bit shift by k.
-            "rsb {a}, {a}, #31",
-            "usat {a}, #6, {a}",
-            "umull {pl}, {ph}, {lo}, {m}",
-            "mla {ph}, {hi}, {m}, {ph}",
-            "mov {lo}, #1",
-            "lsl {t}, {lo}, {a}",
-            "adds {pl}, {pl}, {t}",
-            "sub {hi}, {a}, #32",
-            "lsl {t}, {lo}, {hi}",
-            "adc {ph}, {ph}, {t}",
-            "add {a}, {a}, #1",
-            "rsb {t}, {a}, #32",
-            "lsl {m}, {ph}, {t}",
-            "lsr {t}, {pl}, {a}",
-            "orr {m}, {m}, {t}",
-            "subs {t}, {a}, #32",
-            "it gt",
-            "asrgt {m}, {ph}, {t}",
-            "asr {t}, {ph}, {a}",
-            "mov {ph}, {m}",
-            "cmp {t}, {m}, asr #31",
-            "beq 2b",
-            "b 5b",
-            "9:",
+            requantize_s64!("str {ph}, [{dst}], #4\n"),
             src = inout(reg) base => _,
             dst = inout(reg) base => _,
             mp = inout(reg) multiplier.as_ptr() => _,
