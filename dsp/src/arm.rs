@@ -260,6 +260,12 @@ fn join(low: u32, high: u32) -> i64 {
     ((u64::from(high) << 32) | u64::from(low)) as i64
 }
 
+/// The first `n` elements of `s` (all of it if shorter).
+#[inline(always)]
+fn head<T>(s: &[T], n: usize) -> &[T] {
+    s.get(..n).unwrap_or(s)
+}
+
 /// The rest of `s` after `n` elements (empty if shorter).
 #[inline(always)]
 fn rest<T>(s: &[T], n: usize) -> &[T] {
@@ -709,21 +715,74 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
     }
 }
 
+/// [`crate::dense_i16_codes`]'s requantization over `n >= 1` channels: [`requantize_s64!`] from
+/// the sums (word pairs) at `sums`, then the code: `USAT` to 15 bits for ReLU, else `SSAT` to 16
+/// bits and -32768 raised to -32767, and `STRH` to `y` (19 instructions per channel with the
+/// loop on the fast path for ReLU, 22 for the identity).
+///
+/// # Safety
+///
+/// `sums` word aligned with `2n` readable words, `multiplier` and `shift` with `n` readable
+/// elements, `y` with `n` writable.
+#[inline(always)]
+unsafe fn requantize_s64_to_codes(
+    sums: *const i32,
+    (multiplier, shift): (*const i32, *const i32),
+    codes: crate::Int16Codes,
+    y: *mut i16,
+    n: usize,
+) {
+    let end = sums.wrapping_add(2 * n);
+    macro_rules! codes {
+        ($code:expr) => {
+            // SAFETY: the loop reads the 8-byte sum at `sums + 8i`, the multiplier and shift
+            // `i`, and writes code `i` of `y` (2 bytes), for `i < n`: what the caller
+            // guarantees, `sums` word aligned as `LDRD` requires. Writes only the declared
+            // registers and the flags.
+            unsafe {
+                asm!(
+                    requantize_s64!(concat!($code, "strh {ph}, [{dst}], #2\n")),
+                    src = inout(reg) sums => _,
+                    dst = inout(reg) y => _,
+                    mp = inout(reg) multiplier => _,
+                    sp = inout(reg) shift => _,
+                    end = in(reg) end,
+                    lo = out(reg) _,
+                    hi = out(reg) _,
+                    m = out(reg) _,
+                    a = out(reg) _,
+                    pl = out(reg) _,
+                    ph = out(reg) _,
+                    t = out(reg) _,
+                    options(nostack),
+                );
+            }
+        };
+    }
+    if codes.relu {
+        codes!("usat {ph}, #15, {ph}\n");
+    } else {
+        codes!("ssat {ph}, #16, {ph}\ncmn {ph}, #32768\nit eq\naddeq {ph}, {ph}, #1\n");
+    }
+}
+
 /// Rows of [`crate::dense_i16`]'s buffer: the sums of this many output channels at a time (1 KB
 /// of stack, not zeroed; fewer chunks mean less of the per-chunk work, about 130 instructions).
 const CHUNK: usize = 128;
 
-/// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`dot_i16_panels`]) in a buffer
-/// of [`CHUNK`] rows left uninitialized (the kernel writes every row it hands on), requantized
-/// in place ([`requantize_s64_in_place`]); `false` (nothing done) if the operands do not suit
-/// the asm.
+/// The sums of [`crate::dense_i16`]'s channels, a chunk of [`CHUNK`] at a time ([`panels_i16`]
+/// for the whole panels, then the partial one), in a buffer left uninitialized (the kernel
+/// writes every row it hands on): `each(first, words)` for the chunk of channels from `first`,
+/// `words` its sums (rounded up to whole panels) as the little-endian word pairs that
+/// [`requantize_s64_in_place`] takes; `false` (nothing done) if the operands do not suit the
+/// asm.
 #[inline(always)]
-pub(crate) fn dense_i16(
+fn sums_i16(
     panels: &[GroupI16],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
-    mut out: impl FnMut(&[i32]),
+    bias: &[i64],
+    mut each: impl FnMut(usize, &mut [i32]),
 ) -> bool {
     let fits = groups > 0
         && x.len() >= 2 * groups
@@ -734,10 +793,7 @@ pub(crate) fn dense_i16(
         return false;
     }
     let mut buf = [core::mem::MaybeUninit::<i64>::uninit(); CHUNK];
-    let chunks = bias
-        .chunks(CHUNK)
-        .zip(multiplier.chunks(CHUNK).zip(shift.chunks(CHUNK)));
-    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+    for (k, bias) in bias.chunks(CHUNK).enumerate() {
         let rows = bias.len().next_multiple_of(4);
         let first = k * (CHUNK / 4) * groups;
         let sums = buf.as_mut_ptr().cast::<i64>();
@@ -777,10 +833,66 @@ pub(crate) fn dense_i16(
         // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial
         // one); as i32 words they are `2 * rows` initialized words, word aligned.
         let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
-        requantize_s64_in_place(words, multiplier, shift);
-        out(words.get(..bias.len()).unwrap_or_default());
+        each(k * CHUNK, words);
     }
     true
+}
+
+/// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`sums_i16`]) requantized in
+/// place ([`requantize_s64_in_place`]); `false` (nothing done) if the operands do not suit the
+/// asm.
+#[inline(always)]
+pub(crate) fn dense_i16(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) -> bool {
+    // The chunks that all three of bias, multiplier and shift have.
+    let chunks = bias
+        .len()
+        .min(multiplier.len().next_multiple_of(CHUNK))
+        .min(shift.len().next_multiple_of(CHUNK));
+    let bias = bias.get(..chunks).unwrap_or_default();
+    sums_i16(panels, groups, x, bias, |first, words| {
+        let (multiplier, shift) = (rest(multiplier, first), rest(shift, first));
+        requantize_s64_in_place(words, head(multiplier, CHUNK), head(shift, CHUNK));
+        let len = (bias.len() - first).min(CHUNK);
+        out(words.get(..len).unwrap_or_default());
+    })
+}
+
+/// [`crate::dense_i16_codes`] on the Cortex-M4F: each chunk's sums ([`sums_i16`]) to codes
+/// ([`requantize_s64_to_codes`]); `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i16_codes(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    codes: crate::Int16Codes,
+    y: &mut [i16],
+) -> bool {
+    let n = bias
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    let bias = bias.get(..n).unwrap_or_default();
+    let y = y.as_mut_ptr();
+    sums_i16(panels, groups, x, bias, |first, words| {
+        let len = (n - first).min(CHUNK);
+        let channels = (
+            multiplier.as_ptr().wrapping_add(first),
+            shift.as_ptr().wrapping_add(first),
+        );
+        // SAFETY: the chunk's `len <= words.len() / 2` sums are in `words`; channels `first ..
+        // first + len` of the multipliers, shifts and `y` are within `n`.
+        unsafe {
+            requantize_s64_to_codes(words.as_ptr(), channels, codes, y.wrapping_add(first), len)
+        };
+    })
 }
 
 /// int8, the panels of a chunk of channels in one asm loop: for each panel its four sums

@@ -96,6 +96,42 @@ pub fn dense_i16(
     portable::dense_i16_with(dot_i16_panels, panels, groups, x, channels, &mut out);
 }
 
+/// [`dense_i16`]'s values as an int16 layer's output codes, the activation fused: for every
+/// channel `o < n = min(bias.len(), multiplier.len(), shift.len(), y.len())`, `y[o] =
+/// codes.code(v[o])` with `v[o]` the value [`dense_i16`] gives; `y[n..]` is left as it was.
+#[inline(always)]
+pub fn dense_i16_codes(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    channels: (&[i64], [&[i32]; 2]),
+    codes: Int16Codes,
+    y: &mut [i16],
+) {
+    #[cfg(all(feature = "cortex-m4f", target_arch = "arm"))]
+    if arm::dense_i16_codes(panels, groups, x, channels, codes, y) {
+        return;
+    }
+    portable::dense_i16_codes(panels, groups, x, channels, codes, y);
+}
+
+/// An int16 layer's output codes from its requantized values: ReLU's or the identity's range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Int16Codes {
+    /// Whether negative values become 0 (ReLU).
+    pub relu: bool,
+}
+
+impl Int16Codes {
+    /// `clamp(v, 0, 32767)` for ReLU, else `clamp(v, -32767, 32767)` (the symmetric int16
+    /// range).
+    #[inline(always)]
+    pub fn code(self, v: i32) -> i16 {
+        let low = if self.relu { 0 } else { -32767 };
+        v.clamp(low, 32767) as i16
+    }
+}
+
 /// `sums[r] = bias[r]`, 0 past the end of `bias`.
 #[inline(always)]
 fn start_from(sums: &mut [i64], bias: &[i64]) {

@@ -2,7 +2,7 @@
 //! host runs. On the Cortex-M4F they compute what the asm leaves over (the inputs past the last
 //! whole block).
 
-use super::{GroupF32, GroupI8, GroupI16, INT8_ORDER, Int8Codes};
+use super::{GroupF32, GroupI8, GroupI16, INT8_ORDER, Int8Codes, Int16Codes};
 
 /// Input `i` of `x`, or 0 past its end.
 #[inline(always)]
@@ -104,6 +104,37 @@ pub fn dense_i16(
     out: impl FnMut(&[i32]),
 ) {
     dense_i16_with(dot_i16_panels, panels, groups, x, channels, out);
+}
+
+/// See [`crate::dense_i16_codes`].
+#[inline]
+pub fn dense_i16_codes(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    codes: Int16Codes,
+    y: &mut [i16],
+) {
+    let n = bias
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    let channels = (
+        bias.get(..n).unwrap_or_default(),
+        [
+            multiplier.get(..n).unwrap_or_default(),
+            shift.get(..n).unwrap_or_default(),
+        ],
+    );
+    let mut y = y.iter_mut();
+    dense_i16(panels, groups, x, channels, |values| {
+        // Values first: a chunk's end must not take a `y` from the next chunk.
+        for (&v, y) in values.iter().zip(&mut y) {
+            *y = codes.code(v);
+        }
+    });
 }
 
 /// [`crate::dense_i16`] with `sums_of` for each chunk's sums ([`dot_i16_panels`]'s meaning), 32
@@ -394,6 +425,34 @@ mod tests {
         dot_i16(&panel, &x, 1, &mut high);
         // Row 2: 3*3 - 20, then 7*5 + 1000*0 (input 3 is past the end).
         assert_eq!(high, [1 + 9 - 20 + 35, 1 + 12 - 20]);
+    }
+
+    #[test]
+    fn int16_codes_are_the_dense_values_clamped_across_chunks() {
+        // 70 channels of one group (more than the portable chunk of 32), ReLU and identity.
+        let panels = [[[1000i16, -3]; 4]; 18];
+        let x = [300i16, 7];
+        let bias: [i64; 70] = core::array::from_fn(|o| (o as i64 - 35) << 20);
+        let (multiplier, shift) = ([1 << 30; 70], [-2; 70]);
+        let channels = (&bias[..], [&multiplier[..], &shift[..]]);
+        let mut values = [0i32; 70];
+        let mut at = 0;
+        dense_i16(&panels, 1, &x, channels, |chunk| {
+            values[at..at + chunk.len()].copy_from_slice(chunk);
+            at += chunk.len();
+        });
+        assert_eq!(at, 70);
+        for relu in [false, true] {
+            let codes = Int16Codes { relu };
+            let mut y = [1i16; 71];
+            dense_i16_codes(&panels, 1, &x, channels, codes, &mut y);
+            let low = if relu { 0 } else { -32767 };
+            for (o, (&y, &v)) in y.iter().zip(&values).enumerate() {
+                assert_eq!(i32::from(y), v.clamp(low, 32767), "channel {o}");
+            }
+            assert_eq!(y[70], 1, "past the channels");
+        }
+        assert!(values.iter().any(|&v| v > 32767) && values.iter().any(|&v| v < -32767));
     }
 
     #[test]

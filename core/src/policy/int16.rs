@@ -27,7 +27,7 @@
 //! the action range; int16 activations with int8 weights (`Int16x8`) bring it to about 2 %,
 //! int16 weights (`Int16`) to 0.05 % (`docs/policy-format.md`, section 7).
 
-use rlfc_dsp::{GroupI8, GroupI16, INT8_ORDER};
+use rlfc_dsp::{GroupI8, GroupI16, INT8_ORDER, Int16Codes};
 
 use super::error::{PolicyError, Section};
 use super::format::{Activation, LayerDesc, NumberFormat};
@@ -300,6 +300,25 @@ impl<'a> DenseInt16<'a> {
         }
     }
 
+    /// `y[o] = codes.code(requantize_s64(acc[o], multiplier[o], shift[o]))` for every output
+    /// channel `o` that `y` has: for int16 weights the activation fused into the requantization
+    /// ([`rlfc_dsp::dense_i16_codes`]).
+    #[inline(always)]
+    fn codes_into(&self, x: &[i16], y: &mut [i16], codes: Int16Codes) {
+        let Weights::I16(panels) = self.weights else {
+            return self.channels_into(x, y, |v| codes.code(v));
+        };
+        let groups = WeightWidth::I16.panels(self.desc).groups();
+        let n = y.len().min(self.desc.outputs as usize);
+        let mut buf = None;
+        let x = whole_blocks(x, &mut buf);
+        let channels = (
+            self.bias.get(..n).unwrap_or_default(),
+            [self.multiplier, self.shift],
+        );
+        rlfc_dsp::dense_i16_codes(panels, groups, x, channels, codes, y);
+    }
+
     /// [`Self::channels_into`] for int16 weights: the requantized values of a chunk of channels
     /// at a time ([`rlfc_dsp::dense_i16`]), then their activation.
     #[inline(always)]
@@ -475,8 +494,8 @@ impl<'a> Layer<'a> for DenseInt16<'a> {
     fn forward(&self, x: &[i16], y: &mut [i16]) {
         match self.desc.activation {
             Activation::Tanh => self.channels_into(x, y, tanh_q12_to_q15),
-            Activation::Relu => self.channels_into(x, y, |v| v.clamp(0, 32767) as i16),
-            Activation::Identity => self.channels_into(x, y, |v| v.clamp(-32767, 32767) as i16),
+            Activation::Relu => self.codes_into(x, y, Int16Codes { relu: true }),
+            Activation::Identity => self.codes_into(x, y, Int16Codes { relu: false }),
         }
     }
 

@@ -2,7 +2,8 @@
 //! blocks, the portable code for the rest) against `rlfc_dsp::portable` alone, on random panels,
 //! inputs and accumulators of every length from 0 to 67 inputs, both halves and both alignments
 //! of the input; the int16 layer loop over 0 to 3 whole panels; the int16 dense layer on 0 to 12
-//! channels and on 101 to 160 (wider than the asm's chunk of 128); the i64 requantization on
+//! channels and on 101 to 160 (wider than the asm's chunk of 128), to values and to codes (ReLU
+//! or identity); the i64 requantization on
 //! operands in and out of the decoder's bounds; the int8 requantization (values and codes) on
 //! operands in and out of the decoder's bounds, the int8 dense layer (values and codes) on 0 to
 //! 12 channels and on 101 to 160. Prints `dsp ok CASES` and exits successfully, or
@@ -12,7 +13,7 @@
 #![no_main]
 
 use cortex_m_semihosting::{debug, hprintln};
-use rlfc_dsp::{GroupF32, GroupI8, GroupI16, Int8Codes, portable};
+use rlfc_dsp::{GroupF32, GroupI8, GroupI16, Int8Codes, Int16Codes, portable};
 // The board crate: its panic handler.
 use rlfc_qemu as _;
 
@@ -102,8 +103,8 @@ fn main() -> ! {
     let mut x = Aligned([0i16; MAX_INPUTS + 2]);
     // Cases that differ: f32, i16, i8 with i64 sums, i8 with i32 sums, the i64 requantization,
     // the int16 layer loop, the int16 dense layer, the int8 requantization to values and to
-    // codes, the int8 dense layer to values and to codes.
-    let mut differ = [0u32; 11];
+    // codes, the int8 dense layer to values and to codes, the int16 dense layer to codes.
+    let mut differ = [0u32; 12];
     for _ in 0..CASES {
         let inputs = rng.below(MAX_INPUTS as u32 + 1);
         let offset = rng.below(2);
@@ -205,6 +206,14 @@ fn main() -> ! {
         rlfc_dsp::dense_i16(panels, groups, x, channels, collect(&mut a));
         portable::dense_i16(panels, groups, x, channels, collect(&mut b));
         differ[6] += u32::from(a != b);
+        let codes = Int16Codes {
+            relu: rng.below(2) == 0,
+        };
+        let (mut a, mut b) = ([0i16; 12], [0i16; 12]);
+        let y = rng.below(13);
+        rlfc_dsp::dense_i16_codes(panels, groups, x, channels, codes, &mut a[..y]);
+        portable::dense_i16_codes(panels, groups, x, channels, codes, &mut b[..y]);
+        differ[11] += u32::from(a != b);
 
         // A dense layer wider than the asm's chunk of 128 channels (2 inputs, one group to a
         // panel), so that the chunks' seams differ between the two implementations.
@@ -223,6 +232,13 @@ fn main() -> ! {
         rlfc_dsp::dense_i16(panels, 1, x, channels, collect(&mut a));
         portable::dense_i16(panels, 1, x, channels, collect(&mut b));
         differ[6] += u32::from(a != b);
+        let codes = Int16Codes {
+            relu: rng.below(2) == 0,
+        };
+        let (mut a, mut b) = ([0i16; WIDE], [0i16; WIDE]);
+        rlfc_dsp::dense_i16_codes(panels, 1, x, channels, codes, &mut a);
+        portable::dense_i16_codes(panels, 1, x, channels, codes, &mut b);
+        differ[11] += u32::from(a != b);
 
         // The int8 requantization over every kind of operand: sums of 0 to 32 bits (or, half of
         // the time, of the magnitude that a negative shift brings to about int8's range),
@@ -301,7 +317,7 @@ fn main() -> ! {
         portable::dense_i8_codes(panels, 1, &wide_x.0, channels, codes, &mut b);
         differ[10] += u32::from(a != b);
     }
-    if differ == [0; 11] {
+    if differ == [0; 12] {
         hprintln!("dsp ok {}", CASES);
         debug::exit(debug::EXIT_SUCCESS);
     } else {
@@ -317,11 +333,12 @@ fn main() -> ! {
             rq8_codes,
             dense8,
             codes8,
+            codes16,
         ] = differ;
         hprintln!(
             "dsp differs: of {} cases per kernel, f32 {}, i16 {}, i8 i64 {}, i8 i32 {}, \
              requantize {}, i16 layer {}, i16 dense {}, i8 requantize {}, i8 requantize codes {}, \
-             i8 dense {}, i8 dense codes {}",
+             i8 dense {}, i8 dense codes {}, i16 dense codes {}",
             CASES,
             f,
             i16,
@@ -333,7 +350,8 @@ fn main() -> ! {
             rq8,
             rq8_codes,
             dense8,
-            codes8
+            codes8,
+            codes16
         );
         debug::exit(debug::EXIT_FAILURE);
     }
