@@ -553,7 +553,7 @@ unsafe fn panels_i16(
 /// sum, the multiplier reduced to Q15 (`USAT`), then `a = shift + 17`; `ADDS` sets the carry
 /// exactly for `a` in 0..=16 (`shift` in `[-17, -1]`, where the quantizers of rlfc put their
 /// channels), the fast path: the multiplier scaled to `m15 << a` and the product's top word
-/// taken with its rounding by `UMAAL` + `SMLAL` (the 96-bit product), the saturation checked on
+/// taken with its rounding by `UMULL` + `SMLAL` (the 96-bit product), the saturation checked on
 /// its high word. The other paths (labels `$sat`, `$slow`, `$wide` of
 /// [`requantize_s64_paths!`]) come back to label `$back`, where `$tail` stores the value in
 /// `{ph}`.
@@ -570,11 +570,11 @@ macro_rules! requantize_s64_channel {
             "bcc ",
             $slow,
             "f\n",
-            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated.
+            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated; the rounding's carry out of
+            // the low word's product is that product's bit 31.
             "lsl {m}, {m}, {a}\n",
-            "mov {pl}, #0x80000000\n",
-            "mov {ph}, #0\n",
-            "umaal {pl}, {ph}, {lo}, {m}\n",
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "add {ph}, {ph}, {pl}, lsr #31\n",
             "mov {t}, #0\n",
             "smlal {ph}, {t}, {hi}, {m}\n",
             "cmp {t}, {ph}, asr #31\n",
@@ -680,7 +680,7 @@ macro_rules! requantize_s64 {
 }
 
 /// [`crate::requantize_s64_in_place`] for every channel: [`requantize_s64!`] with the value
-/// stored over the sum's first word (18 instructions per channel with the loop on the fast
+/// stored over the sum's first word (17 instructions per channel with the loop on the fast
 /// path, about 24 for `shift` below -17, about 40 from 0 up).
 #[inline]
 pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
@@ -717,8 +717,8 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
 
 /// [`crate::dense_i16_codes`]'s requantization over `n >= 1` channels: [`requantize_s64!`] from
 /// the sums (word pairs) at `sums`, then the code: `USAT` to 15 bits for ReLU, else `SSAT` to 16
-/// bits and -32768 raised to -32767, and `STRH` to `y` (19 instructions per channel with the
-/// loop on the fast path for ReLU, 22 for the identity).
+/// bits and -32768 raised to -32767, and `STRH` to `y` (18 instructions per channel with the
+/// loop on the fast path for ReLU, 21 for the identity).
 ///
 /// # Safety
 ///
