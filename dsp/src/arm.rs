@@ -99,20 +99,33 @@ macro_rules! i16_block {
 }
 
 /// int16, one pass of [`panels_i16`] over the current pair of rows: its two biases from `{s}`
-/// plus the distance to the biases (`[sp, #20]`), the input from its start (`[sp]`), the loop
-/// passes (`[sp, #4]`), the unrolled blocks of [`dot_i16_blocks`] sixteen to a loop pass, the
-/// first pass entered at the address in `[sp, $entry]` (labels `$first` and `$second`: the first
-/// two blocks), then `$odd` (an odd last group, or nothing), the sums back to `{s}` (which moves
-/// on 16 bytes).
+/// plus the distance to the biases (`[sp, #20]`), the input from its start (`[sp]`), the
+/// unrolled blocks of [`dot_i16_blocks`], entered at the address in `[sp, $entry]` (labels
+/// `$first` and `$second`: the first two blocks), then `$odd` (an odd last group, or nothing),
+/// the sums back to `{s}` (which moves on 16 bytes). `loop`: the blocks sixteen to a loop pass,
+/// the loop passes from `[sp, #4]`; `once`: the sixteen blocks and no loop (at most sixteen
+/// blocks).
 macro_rules! pass_i16 {
-    ($entry:literal, $first:literal, $second:literal, $odd:expr) => {
+    (loop, $entry:literal, $first:literal, $second:literal, $odd:expr) => {
+        pass_i16!(
+            $entry,
+            $first,
+            $second,
+            "ldr {n}, [sp, #4]\n",
+            concat!("subs {n}, {n}, #1\n", "bne ", $first, "b\n", $odd)
+        )
+    };
+    (once, $entry:literal, $first:literal, $second:literal, $odd:expr) => {
+        pass_i16!($entry, $first, $second, "", $odd)
+    };
+    ($entry:literal, $first:literal, $second:literal, $count:expr, $after:expr) => {
         concat!(
             "ldr {a}, [sp, #20]\n",
             "add {a}, {a}, {s}\n",
             "ldrd {l0}, {h0}, [{a}]\n",
             "ldrd {l1}, {h1}, [{a}, #8]\n",
             "ldr {x}, [sp]\n",
-            "ldr {n}, [sp, #4]\n",
+            $count,
             "ldr {a}, [sp, #",
             $entry,
             "]\n",
@@ -137,11 +150,7 @@ macro_rules! pass_i16 {
             i16_block!(),
             i16_block!(),
             i16_block!(),
-            "subs {n}, {n}, #1\n",
-            "bne ",
-            $first,
-            "b\n",
-            $odd,
+            $after,
             "strd {l1}, {h1}, [{s}, #8]\n",
             "strd {l0}, {h0}, [{s}], #16\n",
         )
@@ -445,13 +454,15 @@ pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
 /// int16, whole panels of a layer in one asm loop: for each panel, rows 0-1 then rows 2-3,
 /// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (the
 /// blocks sixteen to a loop pass, the first pass entered part way, as Duff's device does, so
-/// that a pass takes no branches to count its odd blocks; an odd last group after the blocks,
-/// in the copy of the loop for an odd `groups`), then stored to `sums`. The pass's constants
-/// live in 32 bytes of stack: `[sp]` the input, `[sp, #4]` the loop passes, `[sp, #8]` and
-/// `[sp, #12]` the weight pointer's moves between passes, `[sp, #16]` the end of the sums,
-/// `[sp, #20]` the distance from the sums to the biases, `[sp, #24]` and `[sp, #28]` the
-/// addresses the two passes' blocks start at. 12 instructions per pair of rows outside the
-/// multiply-adds (16 with an odd last group), 2 more per sixteen blocks, and 7 per panel.
+/// that a pass takes no branches to count its odd blocks; an odd last group after the blocks),
+/// then stored to `sums`. Four copies of the loop: with or without the odd last group, with the
+/// loop over passes of sixteen blocks or, for at most sixteen blocks (64 inputs), without. The
+/// pass's constants live in 32 bytes of stack: `[sp]` the input, `[sp, #4]` the loop passes,
+/// `[sp, #8]` and `[sp, #12]` the weight pointer's moves between passes, `[sp, #16]` the end of
+/// the sums, `[sp, #20]` the distance from the sums to the biases, `[sp, #24]` and `[sp, #28]`
+/// the addresses the two passes' blocks start at. 9 instructions per pair of rows outside the
+/// multiply-adds for at most sixteen blocks, else 10 and 2 per loop pass; 4 more with an odd
+/// last group; 7 per panel.
 ///
 /// # Safety
 ///
@@ -484,7 +495,7 @@ unsafe fn panels_i16(
     };
     let passes = (blocks + skip) / 16;
     macro_rules! panels {
-        ($odd:expr) => {
+        ($passes:tt, $odd:expr) => {
             // SAFETY: per pass: the blocks read 8 bytes of `x` and 2 x 8 bytes of weights
             // each, the odd last group (if `groups` is odd) 4 bytes of `x` at input `2 *
             // (groups - 1)` and 8 bytes of the panel's last group, all within `x` (`2 *
@@ -516,10 +527,10 @@ unsafe fn panels_i16(
                     "orr {a}, {a}, #1",
                     "str {a}, [sp, #28]",
                     "1:",
-                    pass_i16!("24", "2", "3", $odd),
+                    pass_i16!($passes, "24", "2", "3", $odd),
                     "ldr {a}, [sp, #8]",
                     "sub {w}, {w}, {a}",
-                    pass_i16!("28", "4", "5", $odd),
+                    pass_i16!($passes, "28", "4", "5", $odd),
                     "ldr {a}, [sp, #12]",
                     "add {w}, {w}, {a}",
                     "ldr {a}, [sp, #16]",
@@ -542,10 +553,13 @@ unsafe fn panels_i16(
             }
         };
     }
-    if groups % 2 == 1 {
-        panels!(odd_group_i16!());
-    } else {
-        panels!("");
+    // One copy of the loop per case, so that a pass branches on neither: an odd last group or
+    // not, one loop pass (at most 64 inputs) or more.
+    match (groups % 2 == 1, passes == 1) {
+        (true, true) => panels!(once, odd_group_i16!()),
+        (true, false) => panels!(loop, odd_group_i16!()),
+        (false, true) => panels!(once, ""),
+        (false, false) => panels!(loop, ""),
     }
 }
 
