@@ -462,21 +462,24 @@ pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
 /// the sums, `[sp, #20]` the distance from the sums to the biases, `[sp, #24]` and `[sp, #28]`
 /// the addresses the two passes' blocks start at. 9 instructions per pair of rows outside the
 /// multiply-adds for at most sixteen blocks, else 10 and 2 per loop pass; 4 more with an odd
-/// last group; 7 per panel.
+/// last group; 7 per panel. After `whole` panels with their biases at `bias`, one more panel
+/// with its biases at `partial` if that is not null (a last panel with fewer than four
+/// channels, its biases padded by the caller; `[sp, #32]` holds `partial` until it is taken).
 ///
 /// # Safety
 ///
 /// `x` word aligned with `2 * groups` readable inputs, `groups >= 1`; `panels` word aligned
-/// with `count * groups` readable groups; `bias` and `sums` with `4 * count` readable and
-/// writable sums, `count >= 1`.
+/// with `(whole + p) * groups` readable groups, `p` 1 if `partial` is not null, else 0; `bias`
+/// with `4 * whole` and `partial` (if not null) with 4 readable biases, word aligned; `sums`
+/// with `4 * (whole + p)` writable sums, word aligned.
 #[inline(always)]
 unsafe fn panels_i16(
     panels: *const GroupI16,
     groups: usize,
     x: *const i16,
-    bias: *const i64,
+    (bias, partial): (*const i64, *const i64),
     sums: *mut i64,
-    count: usize,
+    whole: usize,
 ) {
     // After a pass the weight pointer has moved 32 bytes per whole block (two groups): from
     // rows 0-1 back to rows 2-3 of the same panel is `-(32 * blocks - 8)`, from rows 2-3 to
@@ -484,7 +487,7 @@ unsafe fn panels_i16(
     let blocks = groups / 2;
     let back = (32 * blocks).wrapping_sub(8) as u32;
     let on = (16 * (groups - 2 * blocks)).wrapping_sub(8) as u32;
-    let end = sums.wrapping_add(4 * count);
+    let end = sums.wrapping_add(4 * whole);
     let distance = (bias as usize).wrapping_sub(sums as usize);
     // `blocks` blocks in passes of sixteen, the first entered at block `skip` in 0..16, or at
     // the loop's branch (16) for no block at all.
@@ -500,19 +503,24 @@ unsafe fn panels_i16(
             // each, the odd last group (if `groups` is odd) 4 bytes of `x` at input `2 *
             // (groups - 1)` and 8 bytes of the panel's last group, all within `x` (`2 *
             // groups` inputs) and the panel (`groups` groups of 16 bytes, rows 0-1 at offset
-            // 0, rows 2-3 at offset 8); `count` panels are read, and 16 bytes of `bias` read
-            // and of `sums` written per pass, 2 passes per panel, up to `end`: what the caller
-            // guarantees, word aligned. The computed branches land on a block of their pass's
-            // loop or on its branch (the blocks' addresses from their labels, so each block's
-            // size is measured, not assumed). The 32 bytes of stack are released before the
-            // end; no other memory is written, only the declared registers and the flags.
+            // 0, rows 2-3 at offset 8); `whole` panels and the partial one are read, and 16
+            // bytes of biases read (`bias + 16p`, then `partial`) and of `sums` written per
+            // pass, 2 passes per panel: what the caller guarantees, word aligned. The computed
+            // branches land on a block of their pass's loop or just past its blocks (the
+            // blocks' addresses from their labels, so each block's size is measured, not
+            // assumed). The 40 bytes of stack are released before the end; no other memory is
+            // written, only the declared registers and the flags.
             unsafe {
                 asm!(
-                    "sub sp, sp, #32",
+                    // No whole panel: straight to the partial one (the flags of this CMP
+                    // survive the setup, none of whose instructions sets them).
+                    "cmp {s}, {a}",
+                    "sub sp, sp, #40",
                     "str {x}, [sp]",
                     "str {n}, [sp, #4]",
                     "strd {x01}, {x23}, [sp, #8]",
                     "strd {a}, {b}, [sp, #16]",
+                    "str {h0}, [sp, #32]",
                     // Each pass's first block to run: its first block's address plus `skip`
                     // blocks (the size from the first two blocks' labels), in Thumb state.
                     "adr {a}, 2f",
@@ -526,6 +534,7 @@ unsafe fn panels_i16(
                     "add {a}, {a}, {b}",
                     "orr {a}, {a}, #1",
                     "str {a}, [sp, #28]",
+                    "beq 8f",
                     "1:",
                     pass_i16!($passes, "24", "2", "3", $odd),
                     "ldr {a}, [sp, #8]",
@@ -536,7 +545,20 @@ unsafe fn panels_i16(
                     "ldr {a}, [sp, #16]",
                     "cmp {s}, {a}",
                     "bne 1b",
-                    "add sp, sp, #32",
+                    // The partial panel, once: its biases' distance, the end one panel on.
+                    "8:",
+                    "ldr {a}, [sp, #32]",
+                    "cmp {a}, #0",
+                    "beq 9f",
+                    "sub {a}, {a}, {s}",
+                    "str {a}, [sp, #20]",
+                    "add {a}, {s}, #32",
+                    "str {a}, [sp, #16]",
+                    "mov {a}, #0",
+                    "str {a}, [sp, #32]",
+                    "b 1b",
+                    "9:",
+                    "add sp, sp, #40",
                     x = inout(reg) x => _,
                     w = inout(reg) panels => _,
                     n = inout(reg) passes => _,
@@ -546,7 +568,7 @@ unsafe fn panels_i16(
                     a = inout(reg) end => _,
                     b = inout(reg) distance => _,
                     l0 = inout(reg) skip => _,
-                    h0 = out(reg) _,
+                    h0 = inout(reg) partial => _,
                     l1 = out(reg) _,
                     h1 = out(reg) _,
                 );
@@ -812,38 +834,29 @@ fn sums_i16(
         let first = k * (CHUNK / 4) * groups;
         let sums = buf.as_mut_ptr().cast::<i64>();
         let whole = bias.len() / 4;
-        if whole > 0 {
-            // SAFETY: panels `first / groups ..` hold `whole` panels (checked above, `panels`
-            // covers every panel of `bias`); `4 * whole <= CHUNK` rows of `bias` and `buf`.
-            unsafe {
-                panels_i16(
-                    panels.as_ptr().wrapping_add(first),
-                    groups,
-                    x.as_ptr(),
-                    bias.as_ptr(),
-                    sums,
-                    whole,
-                )
-            };
-        }
-        if let Some(rest) = bias.get(4 * whole..).filter(|r| !r.is_empty()) {
-            let mut padded = [0i64; 4];
-            for (p, &b) in padded.iter_mut().zip(rest) {
-                *p = b;
+        let mut padded = [0i64; 4];
+        let partial = match bias.get(4 * whole..) {
+            Some(rest) if !rest.is_empty() => {
+                for (p, &b) in padded.iter_mut().zip(rest) {
+                    *p = b;
+                }
+                padded.as_ptr()
             }
-            // SAFETY: the chunk's last panel is within `panels`; rows `4 * whole .. rows <=
-            // CHUNK` of `buf`.
-            unsafe {
-                panels_i16(
-                    panels.as_ptr().wrapping_add(first + whole * groups),
-                    groups,
-                    x.as_ptr(),
-                    padded.as_ptr(),
-                    sums.wrapping_add(4 * whole),
-                    1,
-                )
-            };
-        }
+            _ => core::ptr::null(),
+        };
+        // SAFETY: panels `first / groups ..` hold the chunk's `rows / 4` panels (checked above,
+        // `panels` covers every panel of `bias`); `4 * whole` rows of `bias`, `padded` 4, and
+        // `rows <= CHUNK` rows of `buf`.
+        unsafe {
+            panels_i16(
+                panels.as_ptr().wrapping_add(first),
+                groups,
+                x.as_ptr(),
+                (bias.as_ptr(), partial),
+                sums,
+                whole,
+            )
+        };
         // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial
         // one); as i32 words they are `2 * rows` initialized words, word aligned.
         let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
