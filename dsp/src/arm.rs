@@ -98,29 +98,74 @@ macro_rules! i16_block {
     };
 }
 
-/// int16, one pass of [`dot_i16_panels`] over the current pair of rows: its two biases from
-/// `{s}` plus the distance to the biases (on the stack), the input from its start and the group count from the stack, an odd last group, the
-/// unrolled blocks, the sums back to `{s}` (which moves on 16 bytes).
+/// int16, one pass of [`panels_i16`] over the current pair of rows: its two biases from `{s}`
+/// plus the distance to the biases (`[sp, #20]`), the input from its start (`[sp]`), the
+/// unrolled blocks of [`dot_i16_blocks`], entered at the address in `[sp, $entry]` (labels
+/// `$first` and `$second`: the first two blocks), then `$odd` (an odd last group, or nothing),
+/// the sums back to `{s}` (which moves on 16 bytes). `loop`: the blocks sixteen to a loop pass,
+/// the loop passes from `[sp, #4]`; `once`: the sixteen blocks and no loop (at most sixteen
+/// blocks).
 macro_rules! pass_i16 {
-    () => {
+    (loop, $entry:literal, $first:literal, $second:literal, $odd:expr) => {
+        pass_i16!(
+            $entry,
+            $first,
+            $second,
+            "ldr {n}, [sp, #4]\n",
+            concat!("subs {n}, {n}, #1\n", "bne ", $first, "b\n", $odd)
+        )
+    };
+    (once, $entry:literal, $first:literal, $second:literal, $odd:expr) => {
+        pass_i16!($entry, $first, $second, "", $odd)
+    };
+    ($entry:literal, $first:literal, $second:literal, $count:expr, $after:expr) => {
         concat!(
             "ldr {a}, [sp, #20]\n",
             "add {a}, {a}, {s}\n",
             "ldrd {l0}, {h0}, [{a}]\n",
             "ldrd {l1}, {h1}, [{a}, #8]\n",
             "ldr {x}, [sp]\n",
-            "ldr {n}, [sp, #4]\n",
-            "lsrs {n}, {n}, #1\n",
-            "bcc 7f\n",
-            "ldr {x01}, [{x}, {n}, lsl #3]\n",
-            "add {a}, {w}, {n}, lsl #5\n",
-            "ldrd {a}, {b}, [{a}]\n",
-            "smlald {l0}, {h0}, {a}, {x01}\n",
-            "smlald {l1}, {h1}, {b}, {x01}\n",
-            "7:\n",
-            unrolled!(i16_block!()),
+            $count,
+            "ldr {a}, [sp, #",
+            $entry,
+            "]\n",
+            "bx {a}\n",
+            $first,
+            ":\n",
+            i16_block!(),
+            $second,
+            ":\n",
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            i16_block!(),
+            $after,
             "strd {l1}, {h1}, [{s}, #8]\n",
             "strd {l0}, {h0}, [{s}], #16\n",
+        )
+    };
+}
+
+/// The odd last group of a pass of [`pass_i16!`], after the blocks have moved the input and the
+/// weight pointer to it: `LDR` of its 2 inputs, `LDRD` of the 2 rows' words, two `SMLALD`.
+macro_rules! odd_group_i16 {
+    () => {
+        concat!(
+            "ldr {x01}, [{x}]\n",
+            "ldrd {a}, {b}, [{w}]\n",
+            "smlald {l0}, {h0}, {a}, {x01}\n",
+            "smlald {l1}, {h1}, {b}, {x01}\n",
         )
     };
 }
@@ -222,6 +267,12 @@ fn halves(v: i64) -> (u32, u32) {
 #[inline(always)]
 fn join(low: u32, high: u32) -> i64 {
     ((u64::from(high) << 32) | u64::from(low)) as i64
+}
+
+/// The first `n` elements of `s` (all of it if shorter).
+#[inline(always)]
+fn head<T>(s: &[T], n: usize) -> &[T] {
+    s.get(..n).unwrap_or(s)
 }
 
 /// The rest of `s` after `n` elements (empty if shorter).
@@ -401,26 +452,34 @@ pub(crate) fn dot_i8_i64_blocks<'p, 'x>(
 }
 
 /// int16, whole panels of a layer in one asm loop: for each panel, rows 0-1 then rows 2-3,
-/// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (an odd
-/// last group first, then the unrolled blocks), then stored to `sums`. The pass's constants
-/// live in 24 bytes of stack: `[sp]` the input, `[sp, #4]` the groups, `[sp, #8]` and `[sp,
-/// #12]` the weight pointer's moves between passes, `[sp, #16]` the end of the sums, `[sp, #20]`
-/// the distance from the sums to the biases. About 22 instructions per pair of rows outside the
-/// multiply-adds.
+/// each pair's sums started from its biases and computed as [`dot_i16_blocks`] does (the
+/// blocks sixteen to a loop pass, the first pass entered part way, as Duff's device does, so
+/// that a pass takes no branches to count its odd blocks; an odd last group after the blocks),
+/// then stored to `sums`. Four copies of the loop: with or without the odd last group, with the
+/// loop over passes of sixteen blocks or, for at most sixteen blocks (64 inputs), without. The
+/// pass's constants live in 32 bytes of stack: `[sp]` the input, `[sp, #4]` the loop passes,
+/// `[sp, #8]` and `[sp, #12]` the weight pointer's moves between passes, `[sp, #16]` the end of
+/// the sums, `[sp, #20]` the distance from the sums to the biases, `[sp, #24]` and `[sp, #28]`
+/// the addresses the two passes' blocks start at. 9 instructions per pair of rows outside the
+/// multiply-adds for at most sixteen blocks, else 10 and 2 per loop pass; 4 more with an odd
+/// last group; 7 per panel. After `whole` panels with their biases at `bias`, one more panel
+/// with its biases at `partial` if that is not null (a last panel with fewer than four
+/// channels, its biases padded by the caller; `[sp, #32]` holds `partial` until it is taken).
 ///
 /// # Safety
 ///
 /// `x` word aligned with `2 * groups` readable inputs, `groups >= 1`; `panels` word aligned
-/// with `count * groups` readable groups; `bias` and `sums` with `4 * count` readable and
-/// writable sums, `count >= 1`.
+/// with `(whole + p) * groups` readable groups, `p` 1 if `partial` is not null, else 0; `bias`
+/// with `4 * whole` and `partial` (if not null) with 4 readable biases, word aligned; `sums`
+/// with `4 * (whole + p)` writable sums, word aligned.
 #[inline(always)]
 unsafe fn panels_i16(
     panels: *const GroupI16,
     groups: usize,
     x: *const i16,
-    bias: *const i64,
+    (bias, partial): (*const i64, *const i64),
     sums: *mut i64,
-    count: usize,
+    whole: usize,
 ) {
     // After a pass the weight pointer has moved 32 bytes per whole block (two groups): from
     // rows 0-1 back to rows 2-3 of the same panel is `-(32 * blocks - 8)`, from rows 2-3 to
@@ -428,60 +487,237 @@ unsafe fn panels_i16(
     let blocks = groups / 2;
     let back = (32 * blocks).wrapping_sub(8) as u32;
     let on = (16 * (groups - 2 * blocks)).wrapping_sub(8) as u32;
-    let end = sums.wrapping_add(4 * count);
+    let end = sums.wrapping_add(4 * whole);
     let distance = (bias as usize).wrapping_sub(sums as usize);
-    // SAFETY: per pass: the odd last group reads 4 bytes of `x` at input `2 * (groups - 1)` and
-    // 8 bytes of the panel's last group; the blocks read 8 bytes of `x` and 2 x 8 bytes of
-    // weights each, all within `x` (`2 * groups` inputs) and the panel (`groups` groups of 16
-    // bytes, rows 0-1 at offset 0, rows 2-3 at offset 8); `count` panels are read, and 16 bytes
-    // of `bias` read and of `sums` written per pass, 2 passes per panel, up to `end`: what the
-    // caller guarantees, word aligned. The 24 bytes pushed are popped before the end; no other
-    // memory is written, only the declared registers and the flags.
-    unsafe {
-        asm!(
-            "str {x23}, [sp, #-4]!",
-            "str {b}, [sp, #-4]!",
-            "str {a}, [sp, #-4]!",
-            "str {x01}, [sp, #-4]!",
-            "str {n}, [sp, #-4]!",
-            "str {x}, [sp, #-4]!",
-            "1:",
-            pass_i16!(),
-            "ldr {a}, [sp, #8]",
-            "sub {w}, {w}, {a}",
-            pass_i16!(),
-            "ldr {a}, [sp, #12]",
-            "add {w}, {w}, {a}",
-            "ldr {a}, [sp, #16]",
-            "cmp {s}, {a}",
-            "bne 1b",
-            "add sp, sp, #24",
-            x = inout(reg) x => _,
-            w = inout(reg) panels => _,
-            n = inout(reg) groups => _,
-            s = inout(reg) sums => _,
-            x01 = inout(reg) back => _,
-            a = inout(reg) on => _,
-            b = inout(reg) end => _,
-            x23 = inout(reg) distance => _,
-            l0 = out(reg) _,
-            h0 = out(reg) _,
-            l1 = out(reg) _,
-            h1 = out(reg) _,
-        );
+    // `blocks` blocks in passes of sixteen, the first entered at block `skip` in 0..16, or at
+    // the loop's branch (16) for no block at all.
+    let skip = if blocks == 0 {
+        16
+    } else {
+        blocks.wrapping_neg() & 15
+    };
+    let passes = (blocks + skip) / 16;
+    macro_rules! panels {
+        ($passes:tt, $odd:expr) => {
+            // SAFETY: per pass: the blocks read 8 bytes of `x` and 2 x 8 bytes of weights
+            // each, the odd last group (if `groups` is odd) 4 bytes of `x` at input `2 *
+            // (groups - 1)` and 8 bytes of the panel's last group, all within `x` (`2 *
+            // groups` inputs) and the panel (`groups` groups of 16 bytes, rows 0-1 at offset
+            // 0, rows 2-3 at offset 8); `whole` panels and the partial one are read, and 16
+            // bytes of biases read (`bias + 16p`, then `partial`) and of `sums` written per
+            // pass, 2 passes per panel: what the caller guarantees, word aligned. The computed
+            // branches land on a block of their pass's loop or just past its blocks (the
+            // blocks' addresses from their labels, so each block's size is measured, not
+            // assumed). The 40 bytes of stack are released before the end; no other memory is
+            // written, only the declared registers and the flags.
+            unsafe {
+                asm!(
+                    // No whole panel: straight to the partial one (the flags of this CMP
+                    // survive the setup, none of whose instructions sets them).
+                    "cmp {s}, {a}",
+                    "sub sp, sp, #40",
+                    "str {x}, [sp]",
+                    "str {n}, [sp, #4]",
+                    "strd {x01}, {x23}, [sp, #8]",
+                    "strd {a}, {b}, [sp, #16]",
+                    "str {h0}, [sp, #32]",
+                    // Each pass's first block to run: its first block's address plus `skip`
+                    // blocks (the size from the first two blocks' labels), in Thumb state.
+                    "adr {a}, 2f",
+                    "adr {b}, 3f",
+                    "sub {b}, {b}, {a}",
+                    "mul {b}, {b}, {l0}",
+                    "add {a}, {a}, {b}",
+                    "orr {a}, {a}, #1",
+                    "str {a}, [sp, #24]",
+                    "adr {a}, 4f",
+                    "add {a}, {a}, {b}",
+                    "orr {a}, {a}, #1",
+                    "str {a}, [sp, #28]",
+                    "beq 8f",
+                    "1:",
+                    pass_i16!($passes, "24", "2", "3", $odd),
+                    "ldr {a}, [sp, #8]",
+                    "sub {w}, {w}, {a}",
+                    pass_i16!($passes, "28", "4", "5", $odd),
+                    "ldr {a}, [sp, #12]",
+                    "add {w}, {w}, {a}",
+                    "ldr {a}, [sp, #16]",
+                    "cmp {s}, {a}",
+                    "bne 1b",
+                    // The partial panel, once: its biases' distance, the end one panel on.
+                    "8:",
+                    "ldr {a}, [sp, #32]",
+                    "cmp {a}, #0",
+                    "beq 9f",
+                    "sub {a}, {a}, {s}",
+                    "str {a}, [sp, #20]",
+                    "add {a}, {s}, #32",
+                    "str {a}, [sp, #16]",
+                    "mov {a}, #0",
+                    "str {a}, [sp, #32]",
+                    "b 1b",
+                    "9:",
+                    "add sp, sp, #40",
+                    x = inout(reg) x => _,
+                    w = inout(reg) panels => _,
+                    n = inout(reg) passes => _,
+                    s = inout(reg) sums => _,
+                    x01 = inout(reg) back => _,
+                    x23 = inout(reg) on => _,
+                    a = inout(reg) end => _,
+                    b = inout(reg) distance => _,
+                    l0 = inout(reg) skip => _,
+                    h0 = inout(reg) partial => _,
+                    l1 = out(reg) _,
+                    h1 = out(reg) _,
+                );
+            }
+        };
+    }
+    // One copy of the loop per case, so that a pass branches on neither: an odd last group or
+    // not, one loop pass (at most 64 inputs) or more.
+    match (groups % 2 == 1, passes == 1) {
+        (true, true) => panels!(once, odd_group_i16!()),
+        (true, false) => panels!(loop, odd_group_i16!()),
+        (false, true) => panels!(once, ""),
+        (false, false) => panels!(loop, ""),
     }
 }
 
-/// [`crate::requantize_s64_in_place`] for every channel, one pass: `LDRD` of the sum, the
-/// multiplier reduced to Q15 (`USAT`), then one of three paths by `a = shift + 17`:
-///
-/// - `a` in 0..=16 (`k = 32 - a` at most 32): the multiplier scaled to `m15 << a` and the
-///   product's top word taken with its rounding by `UMAAL` + `SMLAL` (the 96-bit product), the
-///   saturation checked on its high word (20 instructions per channel with the loop);
-/// - `a < 0` (`k = 32 + s` above 32, `s = -a`): the product's high word by `UMULL` + `MLA`, which
-///   holds it whole inside the decoder's bounds, then `+ 2^(s-1)` and `>> s` (23);
-/// - `a > 16` (`shift >= 0`, which no quantizer of rlfc writes): the 64-bit shift by `k` from
-///   three register shifts (about 40).
+/// One channel of the int16 requantization's loop ([`requantize_s64_in_place`]): `LDRD` of the
+/// sum, the multiplier reduced to Q15 (`USAT`), then `a = shift + 17`; `ADDS` sets the carry
+/// exactly for `a` in 0..=16 (`shift` in `[-17, -1]`, where the quantizers of rlfc put their
+/// channels), the fast path: the multiplier scaled to `m15 << a` and the product's top word
+/// taken with its rounding by `UMULL` + `SMLAL` (the 96-bit product), the saturation checked on
+/// its high word. The other paths (labels `$sat`, `$slow`, `$wide` of
+/// [`requantize_s64_paths!`]) come back to label `$back`, where `$tail` stores the value in
+/// `{ph}`.
+macro_rules! requantize_s64_channel {
+    ($tail:expr, $back:literal, $sat:literal, $slow:literal) => {
+        concat!(
+            "ldrd {lo}, {hi}, [{src}], #8\n",
+            "ldr {m}, [{mp}], #4\n",
+            "ldr {a}, [{sp}], #4\n",
+            "add {m}, {m}, #0x8000\n",
+            "lsr {m}, {m}, #16\n",
+            "usat {m}, #15, {m}\n",
+            "adds {a}, {a}, #17\n",
+            "bcc ",
+            $slow,
+            "f\n",
+            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated; the rounding's carry out of
+            // the low word's product is that product's bit 31.
+            "lsl {m}, {m}, {a}\n",
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "add {ph}, {ph}, {pl}, lsr #31\n",
+            "mov {t}, #0\n",
+            "smlal {ph}, {t}, {hi}, {m}\n",
+            "cmp {t}, {ph}, asr #31\n",
+            "bne ",
+            $sat,
+            "f\n",
+            $back,
+            ":\n",
+            $tail,
+        )
+    };
+}
+
+/// The paths of [`requantize_s64_channel!`] off its fast one, each back to label `$back`:
+/// `$sat` the saturation to the sign of the high word `{t}`; `$slow` for `a < 0` (`k = 32 + s`
+/// above 32, `s = -a`): the product's high word by `UMULL` + `MLA`, which holds it whole inside
+/// the decoder's bounds, then `+ 2^(s-1)` and `>> s`; `$wide` for `a > 16` (`shift >= 0`, which
+/// no quantizer of rlfc writes): the 64-bit shift by `k` from three register shifts.
+macro_rules! requantize_s64_paths {
+    ($back:literal, $sat:literal, $slow:literal, $wide:literal) => {
+        concat!(
+            $sat,
+            ":\n",
+            "asr {t}, {t}, #31\n",
+            "eor {ph}, {t}, #0x80000000\n",
+            "mvn {ph}, {ph}\n",
+            "b ",
+            $back,
+            "b\n",
+            $slow,
+            ":\n",
+            "cmp {a}, #0\n",
+            "bgt ",
+            $wide,
+            "f\n",
+            // k > 32: ((high word of sum * m15) + 2^(s-1)) >> s, s = -a.
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "mla {ph}, {hi}, {m}, {ph}\n",
+            "rsb {a}, {a}, #0\n",
+            "sub {t}, {a}, #1\n",
+            "mov {pl}, #1\n",
+            "lsl {t}, {pl}, {t}\n",
+            "add {ph}, {ph}, {t}\n",
+            "asr {ph}, {ph}, {a}\n",
+            "b ",
+            $back,
+            "b\n",
+            $wide,
+            ":\n",
+            // shift >= 0: k - 1 = clamp(14 - shift, 0, 63), the 64-bit shift by k.
+            "rsb {a}, {a}, #31\n",
+            "usat {a}, #6, {a}\n",
+            "umull {pl}, {ph}, {lo}, {m}\n",
+            "mla {ph}, {hi}, {m}, {ph}\n",
+            "mov {lo}, #1\n",
+            "lsl {t}, {lo}, {a}\n",
+            "adds {pl}, {pl}, {t}\n",
+            "sub {hi}, {a}, #32\n",
+            "lsl {t}, {lo}, {hi}\n",
+            "adc {ph}, {ph}, {t}\n",
+            "add {a}, {a}, #1\n",
+            "rsb {t}, {a}, #32\n",
+            "lsl {m}, {ph}, {t}\n",
+            "lsr {t}, {pl}, {a}\n",
+            "orr {m}, {m}, {t}\n",
+            "subs {t}, {a}, #32\n",
+            "it gt\n",
+            "asrgt {m}, {ph}, {t}\n",
+            "asr {t}, {ph}, {a}\n",
+            "mov {ph}, {m}\n",
+            "cmp {t}, {m}, asr #31\n",
+            "beq ",
+            $back,
+            "b\n",
+            "b ",
+            $sat,
+            "b\n",
+        )
+    };
+}
+
+/// The int16 requantization's loop over the sums `{src} .. {end}`, two channels per pass
+/// ([`requantize_s64_channel!`] twice; an odd count enters at the second), `$tail` storing each
+/// value.
+macro_rules! requantize_s64 {
+    ($tail:expr) => {
+        concat!(
+            "sub {t}, {end}, {src}\n",
+            "tst {t}, #8\n",
+            "bne 2f\n",
+            "1:\n",
+            requantize_s64_channel!($tail, "10", "11", "12"),
+            "2:\n",
+            requantize_s64_channel!($tail, "20", "21", "22"),
+            "cmp {src}, {end}\n",
+            "bne 1b\n",
+            "b 9f\n",
+            requantize_s64_paths!("10", "11", "12", "13"),
+            requantize_s64_paths!("20", "21", "22", "23"),
+            "9:\n",
+        )
+    };
+}
+
+/// [`crate::requantize_s64_in_place`] for every channel: [`requantize_s64!`] with the value
+/// stored over the sum's first word (17 instructions per channel with the loop on the fast
+/// path, about 24 for `shift` below -17, about 40 from 0 up).
 #[inline]
 pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shift: &[i32]) {
     let n = (words.len() / 2).min(multiplier.len()).min(shift.len());
@@ -497,73 +733,7 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
     // registers and the flags.
     unsafe {
         asm!(
-            "1:",
-            "ldrd {lo}, {hi}, [{src}], #8",
-            "ldr {m}, [{mp}], #4",
-            "ldr {a}, [{sp}], #4",
-            "add {m}, {m}, #0x8000",
-            "lsr {m}, {m}, #16",
-            "usat {m}, #15, {m}",
-            "add {a}, {a}, #17",
-            "cmp {a}, #16",
-            "bhi 3f",
-            // k <= 32: (sum * (m15 << a) + 2^31) >> 32, saturated.
-            "lsl {m}, {m}, {a}",
-            "mov {pl}, #0x80000000",
-            "mov {ph}, #0",
-            "umaal {pl}, {ph}, {lo}, {m}",
-            "mov {t}, #0",
-            "smlal {ph}, {t}, {hi}, {m}",
-            "cmp {t}, {ph}, asr #31",
-            "beq 2f",
-            "5:",
-            "asr {t}, {t}, #31",
-            "eor {ph}, {t}, #0x80000000",
-            "mvn {ph}, {ph}",
-            "2:",
-            "str {ph}, [{dst}], #4",
-            "cmp {src}, {end}",
-            "bne 1b",
-            "b 9f",
-            "3:",
-            "cmp {a}, #0",
-            "bgt 4f",
-            // k > 32: ((high word of sum * m15) + 2^(s-1)) >> s, s = -a.
-            "umull {pl}, {ph}, {lo}, {m}",
-            "mla {ph}, {hi}, {m}, {ph}",
-            "rsb {a}, {a}, #0",
-            "sub {t}, {a}, #1",
-            "mov {pl}, #1",
-            "lsl {t}, {pl}, {t}",
-            "add {ph}, {ph}, {t}",
-            "asr {ph}, {ph}, {a}",
-            "b 2b",
-            "4:",
-            // shift >= 0: k - 1 = clamp(14 - shift, 0, 63), the 64-bit shift by k.
-            "rsb {a}, {a}, #31",
-            "usat {a}, #6, {a}",
-            "umull {pl}, {ph}, {lo}, {m}",
-            "mla {ph}, {hi}, {m}, {ph}",
-            "mov {lo}, #1",
-            "lsl {t}, {lo}, {a}",
-            "adds {pl}, {pl}, {t}",
-            "sub {hi}, {a}, #32",
-            "lsl {t}, {lo}, {hi}",
-            "adc {ph}, {ph}, {t}",
-            "add {a}, {a}, #1",
-            "rsb {t}, {a}, #32",
-            "lsl {m}, {ph}, {t}",
-            "lsr {t}, {pl}, {a}",
-            "orr {m}, {m}, {t}",
-            "subs {t}, {a}, #32",
-            "it gt",
-            "asrgt {m}, {ph}, {t}",
-            "asr {t}, {ph}, {a}",
-            "mov {ph}, {m}",
-            "cmp {t}, {m}, asr #31",
-            "beq 2b",
-            "b 5b",
-            "9:",
+            requantize_s64!("str {ph}, [{dst}], #4\n"),
             src = inout(reg) base => _,
             dst = inout(reg) base => _,
             mp = inout(reg) multiplier.as_ptr() => _,
@@ -581,21 +751,74 @@ pub(crate) fn requantize_s64_in_place(words: &mut [i32], multiplier: &[i32], shi
     }
 }
 
+/// [`crate::dense_i16_codes`]'s requantization over `n >= 1` channels: [`requantize_s64!`] from
+/// the sums (word pairs) at `sums`, then the code: `USAT` to 15 bits for ReLU, else `SSAT` to 16
+/// bits and -32768 raised to -32767, and `STRH` to `y` (18 instructions per channel with the
+/// loop on the fast path for ReLU, 21 for the identity).
+///
+/// # Safety
+///
+/// `sums` word aligned with `2n` readable words, `multiplier` and `shift` with `n` readable
+/// elements, `y` with `n` writable.
+#[inline(always)]
+unsafe fn requantize_s64_to_codes(
+    sums: *const i32,
+    (multiplier, shift): (*const i32, *const i32),
+    codes: crate::Int16Codes,
+    y: *mut i16,
+    n: usize,
+) {
+    let end = sums.wrapping_add(2 * n);
+    macro_rules! codes {
+        ($code:expr) => {
+            // SAFETY: the loop reads the 8-byte sum at `sums + 8i`, the multiplier and shift
+            // `i`, and writes code `i` of `y` (2 bytes), for `i < n`: what the caller
+            // guarantees, `sums` word aligned as `LDRD` requires. Writes only the declared
+            // registers and the flags.
+            unsafe {
+                asm!(
+                    requantize_s64!(concat!($code, "strh {ph}, [{dst}], #2\n")),
+                    src = inout(reg) sums => _,
+                    dst = inout(reg) y => _,
+                    mp = inout(reg) multiplier => _,
+                    sp = inout(reg) shift => _,
+                    end = in(reg) end,
+                    lo = out(reg) _,
+                    hi = out(reg) _,
+                    m = out(reg) _,
+                    a = out(reg) _,
+                    pl = out(reg) _,
+                    ph = out(reg) _,
+                    t = out(reg) _,
+                    options(nostack),
+                );
+            }
+        };
+    }
+    if codes.relu {
+        codes!("usat {ph}, #15, {ph}\n");
+    } else {
+        codes!("ssat {ph}, #16, {ph}\ncmn {ph}, #32768\nit eq\naddeq {ph}, {ph}, #1\n");
+    }
+}
+
 /// Rows of [`crate::dense_i16`]'s buffer: the sums of this many output channels at a time (1 KB
 /// of stack, not zeroed; fewer chunks mean less of the per-chunk work, about 130 instructions).
 const CHUNK: usize = 128;
 
-/// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`dot_i16_panels`]) in a buffer
-/// of [`CHUNK`] rows left uninitialized (the kernel writes every row it hands on), requantized
-/// in place ([`requantize_s64_in_place`]); `false` (nothing done) if the operands do not suit
-/// the asm.
+/// The sums of [`crate::dense_i16`]'s channels, a chunk of [`CHUNK`] at a time ([`panels_i16`]
+/// for the whole panels, then the partial one), in a buffer left uninitialized (the kernel
+/// writes every row it hands on): `each(first, words)` for the chunk of channels from `first`,
+/// `words` its sums (rounded up to whole panels) as the little-endian word pairs that
+/// [`requantize_s64_in_place`] takes; `false` (nothing done) if the operands do not suit the
+/// asm.
 #[inline(always)]
-pub(crate) fn dense_i16(
+fn sums_i16(
     panels: &[GroupI16],
     groups: usize,
     x: &[i16],
-    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
-    mut out: impl FnMut(&[i32]),
+    bias: &[i64],
+    mut each: impl FnMut(usize, &mut [i32]),
 ) -> bool {
     let fits = groups > 0
         && x.len() >= 2 * groups
@@ -606,53 +829,97 @@ pub(crate) fn dense_i16(
         return false;
     }
     let mut buf = [core::mem::MaybeUninit::<i64>::uninit(); CHUNK];
-    let chunks = bias
-        .chunks(CHUNK)
-        .zip(multiplier.chunks(CHUNK).zip(shift.chunks(CHUNK)));
-    for (k, (bias, (multiplier, shift))) in chunks.enumerate() {
+    for (k, bias) in bias.chunks(CHUNK).enumerate() {
         let rows = bias.len().next_multiple_of(4);
         let first = k * (CHUNK / 4) * groups;
         let sums = buf.as_mut_ptr().cast::<i64>();
         let whole = bias.len() / 4;
-        if whole > 0 {
-            // SAFETY: panels `first / groups ..` hold `whole` panels (checked above, `panels`
-            // covers every panel of `bias`); `4 * whole <= CHUNK` rows of `bias` and `buf`.
-            unsafe {
-                panels_i16(
-                    panels.as_ptr().wrapping_add(first),
-                    groups,
-                    x.as_ptr(),
-                    bias.as_ptr(),
-                    sums,
-                    whole,
-                )
-            };
-        }
-        if let Some(rest) = bias.get(4 * whole..).filter(|r| !r.is_empty()) {
-            let mut padded = [0i64; 4];
-            for (p, &b) in padded.iter_mut().zip(rest) {
-                *p = b;
+        let mut padded = [0i64; 4];
+        let partial = match bias.get(4 * whole..) {
+            Some(rest) if !rest.is_empty() => {
+                for (p, &b) in padded.iter_mut().zip(rest) {
+                    *p = b;
+                }
+                padded.as_ptr()
             }
-            // SAFETY: the chunk's last panel is within `panels`; rows `4 * whole .. rows <=
-            // CHUNK` of `buf`.
-            unsafe {
-                panels_i16(
-                    panels.as_ptr().wrapping_add(first + whole * groups),
-                    groups,
-                    x.as_ptr(),
-                    padded.as_ptr(),
-                    sums.wrapping_add(4 * whole),
-                    1,
-                )
-            };
-        }
+            _ => core::ptr::null(),
+        };
+        // SAFETY: panels `first / groups ..` hold the chunk's `rows / 4` panels (checked above,
+        // `panels` covers every panel of `bias`); `4 * whole` rows of `bias`, `padded` 4, and
+        // `rows <= CHUNK` rows of `buf`.
+        unsafe {
+            panels_i16(
+                panels.as_ptr().wrapping_add(first),
+                groups,
+                x.as_ptr(),
+                (bias.as_ptr(), partial),
+                sums,
+                whole,
+            )
+        };
         // SAFETY: the kernel wrote rows `0 .. rows` of `buf` (whole panels, then the partial
         // one); as i32 words they are `2 * rows` initialized words, word aligned.
         let words = unsafe { core::slice::from_raw_parts_mut(sums.cast::<i32>(), 2 * rows) };
-        requantize_s64_in_place(words, multiplier, shift);
-        out(words.get(..bias.len()).unwrap_or_default());
+        each(k * CHUNK, words);
     }
     true
+}
+
+/// [`crate::dense_i16`] on the Cortex-M4F: each chunk's sums ([`sums_i16`]) requantized in
+/// place ([`requantize_s64_in_place`]); `false` (nothing done) if the operands do not suit the
+/// asm.
+#[inline(always)]
+pub(crate) fn dense_i16(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    mut out: impl FnMut(&[i32]),
+) -> bool {
+    // The chunks that all three of bias, multiplier and shift have.
+    let chunks = bias
+        .len()
+        .min(multiplier.len().next_multiple_of(CHUNK))
+        .min(shift.len().next_multiple_of(CHUNK));
+    let bias = bias.get(..chunks).unwrap_or_default();
+    sums_i16(panels, groups, x, bias, |first, words| {
+        let (multiplier, shift) = (rest(multiplier, first), rest(shift, first));
+        requantize_s64_in_place(words, head(multiplier, CHUNK), head(shift, CHUNK));
+        let len = (bias.len() - first).min(CHUNK);
+        out(words.get(..len).unwrap_or_default());
+    })
+}
+
+/// [`crate::dense_i16_codes`] on the Cortex-M4F: each chunk's sums ([`sums_i16`]) to codes
+/// ([`requantize_s64_to_codes`]); `false` (nothing done) if the operands do not suit the asm.
+#[inline(always)]
+pub(crate) fn dense_i16_codes(
+    panels: &[GroupI16],
+    groups: usize,
+    x: &[i16],
+    (bias, [multiplier, shift]): (&[i64], [&[i32]; 2]),
+    codes: crate::Int16Codes,
+    y: &mut [i16],
+) -> bool {
+    let n = bias
+        .len()
+        .min(multiplier.len())
+        .min(shift.len())
+        .min(y.len());
+    let bias = bias.get(..n).unwrap_or_default();
+    let y = y.as_mut_ptr();
+    sums_i16(panels, groups, x, bias, |first, words| {
+        let len = (n - first).min(CHUNK);
+        let channels = (
+            multiplier.as_ptr().wrapping_add(first),
+            shift.as_ptr().wrapping_add(first),
+        );
+        // SAFETY: the chunk's `len <= words.len() / 2` sums are in `words`; channels `first ..
+        // first + len` of the multipliers, shifts and `y` are within `n`.
+        unsafe {
+            requantize_s64_to_codes(words.as_ptr(), channels, codes, y.wrapping_add(first), len)
+        };
+    })
 }
 
 /// int8, the panels of a chunk of channels in one asm loop: for each panel its four sums
